@@ -1,0 +1,82 @@
+"""Command line: `evmd run`, `evmd summary` (and the commands other modules add).
+
+Every user error (bad config value, unknown key, existing output, unreadable file, a run that
+stops because the dynamics went wrong) ends with one line on stderr and exit status 2; no
+traceback.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from .config import ConfigError, Config, load_config
+from .io import RunData, RunFileError
+from .runner import RunExistsError, run as run_config
+from .simulation import SimulationError
+from .summary import format_table, summarize
+
+app = typer.Typer(add_completion=False, no_args_is_help=True,
+                  help="Event-driven MD of driven granular hard disks (evmd).")
+
+USER_ERRORS = (ConfigError, RunExistsError, RunFileError, SimulationError, FileNotFoundError)
+
+
+def _fail(exc) -> None:
+    typer.echo(f"evmd: error: {exc}", err=True)
+    raise typer.Exit(2)
+
+
+@app.command()
+def run(config: Optional[Path] = typer.Argument(None, help="TOML config; omitted: built-in defaults"),
+        out: Path = typer.Option(Path("evmd-run"), "--out", "-o", help="output directory"),
+        seed: Optional[int] = typer.Option(None, help="root seed (default: run.seed)"),
+        overwrite: bool = typer.Option(False, help="replace a run already in --out"),
+        quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress output"),
+        summary: bool = typer.Option(True, help="print the summary table at the end")):
+    """Run a simulation and write OUT/run.h5."""
+    try:
+        cfg = load_config(config) if config is not None else Config()
+        path = run_config(cfg, out, seed=seed, overwrite=overwrite, quiet=quiet)
+        if summary:
+            typer.echo(format_table(summarize(RunData(path))))
+    except USER_ERRORS as exc:
+        _fail(exc)
+
+
+@app.command("summary")
+def summary_cmd(run_dir: Path = typer.Argument(..., help="run directory (or run.h5)"),
+                as_json: bool = typer.Option(False, "--json", help="print one JSON object")):
+    """Print the summary of a run."""
+    try:
+        s = summarize(RunData(run_dir))
+    except USER_ERRORS as exc:
+        _fail(exc)
+    if as_json:
+        typer.echo(json.dumps(s))
+    else:
+        typer.echo(format_table(s))
+
+
+@app.command("config")
+def config_cmd(config: Optional[Path] = typer.Argument(None, help="TOML config to resolve")):
+    """Print the resolved configuration (defaults filled in) as JSON."""
+    try:
+        cfg = load_config(config) if config is not None else Config()
+    except USER_ERRORS as exc:
+        _fail(exc)
+    typer.echo(json.dumps(cfg.to_dict(), indent=2))
+
+
+def main(argv=None):
+    """Console-script entry point."""
+    try:
+        app(args=argv, prog_name="evmd", standalone_mode=True)
+    except SystemExit as exc:
+        if exc.code not in (0, None) and argv is not None:
+            raise
+        sys.exit(exc.code)

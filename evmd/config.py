@@ -1,0 +1,334 @@
+"""Run configuration: TOML file or dict with the same keys, validated before anything runs.
+
+Every parameter is documented with its unit in brackets. Simulation units: R_s = 1 (small-disk
+radius), m_s = 1 (small-disk mass), k_B T = 1 at the reference temperature (k_B = 1).
+
+Errors are ``ConfigError`` naming the parameter, the value and the allowed range; unknown keys
+get a did-you-mean suggestion.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import difflib
+import json
+import math
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+
+class ConfigError(ValueError):
+    """A configuration value is missing, unknown or out of its allowed range."""
+
+
+BOUNDARIES = ("periodic", "periodic-x", "walls")
+DRIVING_KINDS = ("auto", "single", "pair", "none")
+COLLAPSE_GUARDS = ("tc", "velocity", "both", "none")
+CONTACT_MODELS = ("jenkins-mancini", "luding")
+INTRUDER_POSITIONS = ("center", "left")
+
+
+@dataclass
+class System:
+    """[system] the box and the fluid."""
+
+    n: int = 1000
+    """number of fluid disks (the intruder is extra)"""
+    packing_fraction: float = 0.3
+    """area fraction of all disks including the intruder, in (0, 0.9069)"""
+    aspect_ratio: float = 1.0
+    """Lx/Lz"""
+    boundary: str = "periodic"
+    """"periodic" | "periodic-x" (walls at z = 0 and Lz) | "walls" (walls everywhere)"""
+    small_fraction: float = 0.5
+    """number fraction of small disks"""
+    small_radius: float = 1.0
+    """[R_s] radius of the small disks"""
+    big_radius: float = 1.25
+    """[R_s] radius of the big disks (paper: R_s:R_b = 4:5)"""
+    small_mass: float = 1.0
+    """[m_s]"""
+    big_mass: float = 1.5625
+    """[m_s] (paper: m_s:m_b = 16:25)"""
+    initial: str = ""
+    """path of a prepared start state (HDF5 from `evmd prepare`); empty: build one"""
+    member: int = 0
+    """ensemble member to take from ``initial``"""
+    cell_size: float = 0.0
+    """[R_s] minimal cell width; 0: the largest fluid contact distance"""
+
+
+@dataclass
+class Dynamics:
+    """[dynamics] collisions and friction."""
+
+    restitution: float = 1.0
+    """normal restitution eps of disk-disk collisions (Eq. 1), in (0, 1]"""
+    friction: float = 0.0
+    """[1/time] viscous friction gamma (force -gamma m v), >= 0"""
+    wall_restitution: float = 1.0
+    """normal restitution of the hard walls, in (0, 1]"""
+    collapse_guard: str = "tc"
+    """inelastic-collapse guard: "tc" | "velocity" | "both" | "none" (only acts if eps < 1)"""
+    tc_time: float = 1e-5
+    """[time] TC model: a collision is elastic if either disk collided less than this ago"""
+    guard_velocity: float = 1e-6
+    """[R_s/time] "velocity" guard: elastic below this relative normal speed"""
+
+
+@dataclass
+class Driving:
+    """[driving] the stochastic kicks (Eqs. 2, 6, 7)."""
+
+    kind: str = "auto"
+    """"auto" (single kicks if friction > 0, pair kicks if 0, none if nothing dissipates) |
+    "single" | "pair" | "none" """
+    temperature: float = 1.0
+    """[m_s R_s^2/time^2] target granular temperature of Eq. 7, and of the initial velocities"""
+    frequency: Any = "enskog"
+    """[1/time] f_dr: "enskog" (f_dr = omega_E) or a number"""
+    kick_intruder: bool = True
+    """the intruder takes part in the kicks (Eq. 4 kicks every particle)"""
+    kick_range: float = 1.0
+    """[R_s] pair kicks: partners have a gap r - sigma below this"""
+    contact_model: str = "jenkins-mancini"
+    """contact values for omega_E: "jenkins-mancini" | "luding" """
+
+
+@dataclass
+class Intruder:
+    """[intruder] the pulled tracer (Eq. 3)."""
+
+    enabled: bool = False
+    radius: float = 2.0
+    """[R_s]"""
+    mass: float = 4.0
+    """[m_s]"""
+    force: float = 0.0
+    """[m_s R_s/time^2] constant pulling force F along +x"""
+    kick_interval: Any = "auto"
+    """[time] Delta t of the force kicks F Delta t: "auto" (1e-4/omega_E) or a number"""
+    position: Any = "center"
+    """"center" | "left" (near the left end, for the momentum front) | [x, z] in [R_s]"""
+
+
+@dataclass
+class Run:
+    """[run] duration, sampling and randomness."""
+
+    duration: float = 10.0
+    """[time] simulated time after equilibration"""
+    equilibration: float = 0.0
+    """[time] simulated before the sampled part; excluded from averages"""
+    sample_interval: float = 0.1
+    """[time] between samples of the observables"""
+    seed: int = 0
+    """root seed; the run is a pure function of (config, seed)"""
+    watchdog_factor: float = 1000.0
+    """stop if events per unit time exceed this multiple of the Enskog estimate"""
+
+
+@dataclass
+class Output:
+    """[output] what is written besides the observables."""
+
+    trajectory_interval: float = 0.0
+    """[time] between trajectory frames; 0: none"""
+    checkpoint_interval: float = 0.0
+    """[time] simulated time between checkpoints; 0: only at the end"""
+    checkpoint_wall_seconds: float = 600.0
+    """[s] wall time between checkpoints"""
+
+
+SECTIONS = {
+    "system": System,
+    "dynamics": Dynamics,
+    "driving": Driving,
+    "intruder": Intruder,
+    "run": Run,
+    "output": Output,
+}
+
+
+@dataclass
+class Config:
+    """The whole configuration. Build with ``Config.from_dict`` or ``load_config``."""
+
+    system: System = field(default_factory=System)
+    dynamics: Dynamics = field(default_factory=Dynamics)
+    driving: Driving = field(default_factory=Driving)
+    intruder: Intruder = field(default_factory=Intruder)
+    run: Run = field(default_factory=Run)
+    output: Output = field(default_factory=Output)
+
+    @classmethod
+    def from_dict(cls, data: dict | None = None) -> "Config":
+        """Validate a nested dict (TOML layout) and fill defaults."""
+        data = {} if data is None else copy.deepcopy(data)
+        if not isinstance(data, dict):
+            raise ConfigError(f"config must be a table of sections, got {type(data).__name__}")
+        kwargs = {}
+        for name, value in data.items():
+            if name not in SECTIONS:
+                raise ConfigError(f"unknown config section [{name}]{_suggest(name, SECTIONS)}; "
+                                  f"allowed: {', '.join(SECTIONS)}")
+            if not isinstance(value, dict):
+                raise ConfigError(f"[{name}] must be a table, got {value!r}")
+            kwargs[name] = _build_section(name, SECTIONS[name], value)
+        cfg = cls(**kwargs)
+        validate(cfg)
+        return cfg
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), sort_keys=True)
+
+    def replace(self, **sections) -> "Config":
+        """A copy with some keys changed: ``cfg.replace(run={"duration": 5})``."""
+        d = self.to_dict()
+        for sec, vals in sections.items():
+            if sec not in SECTIONS:
+                raise ConfigError(f"unknown config section [{sec}]{_suggest(sec, SECTIONS)}")
+            d[sec].update(vals)
+        return Config.from_dict(d)
+
+
+def load_config(path: str | Path) -> Config:
+    """Read and validate a TOML config file."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError(f"config file {path} does not exist") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"config file {path} is not valid TOML: {exc}") from None
+    return Config.from_dict(data)
+
+
+def as_config(cfg: Config | dict | str | Path | None) -> Config:
+    if cfg is None:
+        return Config()
+    if isinstance(cfg, Config):
+        validate(cfg)
+        return cfg
+    if isinstance(cfg, dict):
+        return Config.from_dict(cfg)
+    return load_config(cfg)
+
+
+# ----------------------------------------------------------------------------- helpers
+def _suggest(name, options):
+    close = difflib.get_close_matches(name, list(options), n=1, cutoff=0.6)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def _build_section(sec_name, cls, values):
+    known = {f.name: f for f in fields(cls)}
+    out = {}
+    for key, val in values.items():
+        if key not in known:
+            raise ConfigError(f"unknown key {key!r} in [{sec_name}]{_suggest(key, known)}; "
+                              f"allowed: {', '.join(known)}")
+        default = known[key].default
+        out[key] = _coerce(f"{sec_name}.{key}", val, default)
+    return cls(**out)
+
+
+def _coerce(name, val, default):
+    if isinstance(default, bool):
+        if not isinstance(val, bool):
+            raise ConfigError(f"{name} must be true or false, got {val!r}")
+        return val
+    if isinstance(default, int):
+        if isinstance(val, bool) or not isinstance(val, int):
+            if isinstance(val, float) and val.is_integer():
+                return int(val)
+            raise ConfigError(f"{name} must be an integer, got {val!r}")
+        return val
+    if isinstance(default, float):
+        if isinstance(val, bool) or not isinstance(val, (int, float)):
+            raise ConfigError(f"{name} must be a number, got {val!r}")
+        return float(val)
+    if isinstance(default, str) and not isinstance(val, str) and name not in (
+            "driving.frequency", "intruder.kick_interval", "intruder.position"):
+        raise ConfigError(f"{name} must be a string, got {val!r}")
+    return val
+
+
+def _check(name, value, ok, allowed):
+    if not ok:
+        raise ConfigError(f"{name} = {value!r} is not allowed; allowed: {allowed}")
+
+
+def _finite(x):
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def validate(cfg: Config) -> None:
+    """Check every value against its allowed range; raise ConfigError on the first failure."""
+    s, d, dr, it, r, o = cfg.system, cfg.dynamics, cfg.driving, cfg.intruder, cfg.run, cfg.output
+    _check("system.n", s.n, isinstance(s.n, int) and s.n >= 2, "an integer >= 2")
+    _check("system.packing_fraction", s.packing_fraction,
+           _finite(s.packing_fraction) and 0.0 < s.packing_fraction < 0.9069,
+           "0 < packing_fraction < 0.9069 (hexagonal close packing)")
+    _check("system.aspect_ratio", s.aspect_ratio, _finite(s.aspect_ratio) and s.aspect_ratio > 0,
+           "a finite number > 0 (Lx/Lz)")
+    _check("system.boundary", s.boundary, s.boundary in BOUNDARIES, " | ".join(BOUNDARIES))
+    _check("system.small_fraction", s.small_fraction,
+           _finite(s.small_fraction) and 0.0 <= s.small_fraction <= 1.0, "0 <= small_fraction <= 1")
+    for key in ("small_radius", "big_radius", "small_mass", "big_mass"):
+        v = getattr(s, key)
+        _check(f"system.{key}", v, _finite(v) and v > 0, "a finite number > 0")
+    _check("system.member", s.member, s.member >= 0, "an integer >= 0")
+    _check("system.cell_size", s.cell_size, _finite(s.cell_size) and s.cell_size >= 0,
+           "a finite number >= 0 (0: automatic)")
+    _check("dynamics.restitution", d.restitution,
+           _finite(d.restitution) and 0.0 < d.restitution <= 1.0, "0 < restitution <= 1")
+    _check("dynamics.friction", d.friction, _finite(d.friction) and d.friction >= 0.0,
+           "a finite number >= 0 [1/time]")
+    _check("dynamics.wall_restitution", d.wall_restitution,
+           _finite(d.wall_restitution) and 0.0 < d.wall_restitution <= 1.0,
+           "0 < wall_restitution <= 1")
+    _check("dynamics.collapse_guard", d.collapse_guard, d.collapse_guard in COLLAPSE_GUARDS,
+           " | ".join(COLLAPSE_GUARDS))
+    _check("dynamics.tc_time", d.tc_time, _finite(d.tc_time) and d.tc_time >= 0,
+           "a finite number >= 0 [time]")
+    _check("dynamics.guard_velocity", d.guard_velocity,
+           _finite(d.guard_velocity) and d.guard_velocity >= 0, "a finite number >= 0")
+    _check("driving.kind", dr.kind, dr.kind in DRIVING_KINDS, " | ".join(DRIVING_KINDS))
+    _check("driving.temperature", dr.temperature, _finite(dr.temperature) and dr.temperature > 0,
+           "a finite number > 0")
+    _check("driving.frequency", dr.frequency,
+           dr.frequency == "enskog" or (_finite(dr.frequency) and dr.frequency > 0),
+           '"enskog" or a finite number > 0 [1/time]')
+    _check("driving.kick_range", dr.kick_range, _finite(dr.kick_range) and dr.kick_range > 0,
+           "a finite number > 0 [R_s]")
+    _check("driving.contact_model", dr.contact_model, dr.contact_model in CONTACT_MODELS,
+           " | ".join(CONTACT_MODELS))
+    _check("intruder.radius", it.radius, _finite(it.radius) and it.radius > 0, "a finite number > 0")
+    _check("intruder.mass", it.mass, _finite(it.mass) and it.mass > 0, "a finite number > 0")
+    _check("intruder.force", it.force, _finite(it.force), "a finite number")
+    _check("intruder.kick_interval", it.kick_interval,
+           it.kick_interval == "auto" or (_finite(it.kick_interval) and it.kick_interval > 0),
+           '"auto" or a finite number > 0 [time]')
+    pos = it.position
+    ok = pos in INTRUDER_POSITIONS or (isinstance(pos, (list, tuple)) and len(pos) == 2
+                                       and all(_finite(v) for v in pos))
+    _check("intruder.position", pos, ok, '"center" | "left" | [x, z]')
+    _check("run.duration", r.duration, _finite(r.duration) and r.duration >= 0, "a finite number >= 0")
+    _check("run.equilibration", r.equilibration, _finite(r.equilibration) and r.equilibration >= 0,
+           "a finite number >= 0")
+    _check("run.sample_interval", r.sample_interval,
+           _finite(r.sample_interval) and r.sample_interval > 0, "a finite number > 0")
+    _check("run.seed", r.seed, isinstance(r.seed, int) and r.seed >= 0, "an integer >= 0")
+    _check("run.watchdog_factor", r.watchdog_factor,
+           _finite(r.watchdog_factor) and r.watchdog_factor > 1, "a finite number > 1")
+    for key in ("trajectory_interval", "checkpoint_interval", "checkpoint_wall_seconds"):
+        v = getattr(o, key)
+        _check(f"output.{key}", v, _finite(v) and v >= 0, "a finite number >= 0")

@@ -1,0 +1,1 @@
+"""numba kernels of evmd (private). Public entry points live in evmd.simulation."""

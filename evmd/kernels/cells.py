@@ -1,0 +1,126 @@
+"""Linked cell lists and cell-boundary crossings.
+
+Cells are at least as wide as the largest fluid-fluid contact distance, so a fluid disk only
+meets disks in its own and the 8 surrounding cells. Large particles (the intruder) are kept out
+of the lists: fluid disks test them directly, and a large particle scans a wider window of
+cells (``winx``, ``winz`` cells either side). Crossing times come from dynamics.py.
+"""
+
+import numpy as np
+
+from .dynamics import boundary_crossing_ds
+from .layout import CELL, LARGE, NXT, PRV, X, Z
+from ._jit import kernel
+
+INF = np.inf
+
+
+@kernel(inline=True)
+def insert(pi, head, i, c):
+    h = head[c]
+    pi[i, NXT] = h
+    pi[i, PRV] = -1
+    if h >= 0:
+        pi[h, PRV] = i
+    head[c] = i
+    pi[i, CELL] = c
+
+
+@kernel(inline=True)
+def remove(pi, head, i):
+    p = pi[i, PRV]
+    n = pi[i, NXT]
+    if p >= 0:
+        pi[p, NXT] = n
+    else:
+        head[pi[i, CELL]] = n
+    if n >= 0:
+        pi[n, PRV] = p
+
+
+@kernel(inline=True)
+def coord_to_cell(x, w, nc):
+    c = int(np.floor(x / w))
+    if c < 0:
+        c = 0
+    elif c >= nc:
+        c = nc - 1
+    return c
+
+
+@kernel(inline=True)
+def cell_range(c, w, nc, periodic):
+    """Cells c-w..c+w along one axis as (lo, hi, wrap): iterate k in lo..hi, use k mod nc if
+    wrap. A periodic window as wide as the box visits every cell once; walls clip it."""
+    if periodic:
+        if 2 * w + 1 >= nc:
+            return 0, nc - 1, False
+        return c - w, c + w, True
+    lo = c - w
+    hi = c + w
+    if lo < 0:
+        lo = 0
+    if hi > nc - 1:
+        hi = nc - 1
+    return lo, hi, False
+
+
+@kernel(inline=True)
+def new_strip(c_new, step, w, nc, periodic):
+    """After moving one cell (step = +-1) the window gains the strip at c_new + step*w.
+    Returns (lo, hi, wrap) like cell_range; lo > hi means nothing new."""
+    if periodic:
+        if 2 * w + 1 >= nc:
+            return 0, -1, False
+        k = c_new + step * w
+        return k, k, True
+    k = c_new + step * w
+    if k < 0 or k > nc - 1:
+        return 0, -1, False
+    return k, k, False
+
+
+@kernel(inline=True)
+def wrap(k, nc):
+    """k mod nc for k in [-nc, 2 nc)."""
+    if k < 0:
+        return k + nc
+    if k >= nc:
+        return k - nc
+    return k
+
+
+@kernel
+def build(pf, pi, head, prm):
+    """Fill the lists from positions (all particles at the same time)."""
+    head[:] = -1
+    for i in range(pf.shape[0]):
+        cx = coord_to_cell(pf[i, X], prm.wx, prm.ncx)
+        cz = coord_to_cell(pf[i, Z], prm.wz, prm.ncz)
+        if pi[i, LARGE]:
+            pi[i, CELL] = cx + prm.ncx * cz
+            pi[i, NXT] = -1
+            pi[i, PRV] = -1
+        else:
+            insert(pi, head, i, cx + prm.ncx * cz)
+
+
+@kernel(inline=True)
+def crossing_ds(x, z, ux, uz, c, prm):
+    """Rescaled time to the next crossing out of cell c and its direction (0:-x 1:+x 2:-z 3:+z).
+    Against a wall there is no crossing: the wall collision comes first."""
+    cx = c % prm.ncx
+    cz = c // prm.ncx
+    best = INF
+    d = -1
+    if prm.periodic_x or (ux > 0.0 and cx < prm.ncx - 1) or (ux < 0.0 and cx > 0):
+        ds = boundary_crossing_ds(x, ux, cx * prm.wx, (cx + 1) * prm.wx)
+        if ds < best:
+            best = ds
+            d = 1 if ux > 0.0 else 0
+    if prm.periodic_z or (uz > 0.0 and cz < prm.ncz - 1) or (uz < 0.0 and cz > 0):
+        ds = boundary_crossing_ds(z, uz, cz * prm.wz, (cz + 1) * prm.wz)
+        if ds < best:
+            best = ds
+            d = 3 if uz > 0.0 else 2
+    return best, d

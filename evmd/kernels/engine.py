@@ -1,0 +1,395 @@
+"""The event loop: prediction, dispatch and epoch rebasing, all inside numba.
+
+Scheme (the standard fast design for hard-disk EDMD):
+* one scheduled event per particle, the earliest of: pair/wall collision, cell crossing,
+  stochastic kick, force kick; a tournament tree orders them (calendar.py);
+* lazy invalidation: a pair event stores the partner's COUNT; if the partner's velocity
+  changed since, the event is stale and only triggers a new prediction for its owner;
+* delayed states: a particle is streamed only when it takes part in an event; predictions read
+  partners' positions extrapolated along their free flight;
+* after a cell crossing only the newly adjacent strip of cells is scanned;
+* everything runs in the rescaled time s of dynamics.py, so the loop is free of exp/log.
+
+Invariant: every future event of a pair whose trajectories are unchanged is stored in the slot
+of the pair member that was predicted last, or an earlier event of that member is stored there.
+"""
+
+import math
+
+import numpy as np
+
+from . import calendar
+from .boundaries import minimum_image, reflect
+from .cells import build as build_cells
+from .cells import cell_range, crossing_ds, insert, new_strip, remove, wrap
+from .driving import apply_impulse, choose_partner
+from .dynamics import decay, event_s, pair_contact_ds, s_of_t, stream, t_of_s, wall_contact_ds
+from .interactions import collide, wall_restitution_for
+from .layout import (
+    C_COLLISIONS, C_CROSSINGS, C_EVENTS, C_FORCE_KICKS, C_GUARDED, C_KICK_FALLBACK, C_KICKS,
+    C_STALE, C_WALL, CELL, COLL_S, COUNT, CROSS_DIR, CROSS_S, F_FORCE_IMPULSE_X,
+    F_FORCE_IMPULSE_Z, F_KICK_ENERGY, F_VIRIAL, F_WALL_IMPULSE, FORCE_S, FORCE_T, IMAGE_X,
+    IMAGE_Z, KICK_S, KICK_T, LARGE, LAST_COLL, MASS, NO_PARTNER, NXT, PARTNER, PCOUNT, RADIUS,
+    SCLOCK, SPECIES, ST_BUDGET, ST_DONE, ST_NAN, ST_WATCHDOG, UX, UZ, WALL_XHI, WALL_XLO,
+    WALL_ZHI, WALL_ZLO, X, Z,
+)
+from ._jit import kernel
+
+INF = np.inf
+
+
+# ----------------------------------------------------------------------------- prediction
+@kernel(inline=True)
+def _pair_ds(pf, prm, j, s, xi, zi, uxi, uzi, ri):
+    """Contact delay (rescaled) of a disk at (xi, zi) with scaled velocity (uxi, uzi) and
+    radius ri at time s with disk j (extrapolated to s)."""
+    dsj = s - pf[j, SCLOCK]
+    dx = minimum_image(xi - (pf[j, X] + pf[j, UX] * dsj), prm.lx, prm.periodic_x)
+    dz = minimum_image(zi - (pf[j, Z] + pf[j, UZ] * dsj), prm.lz, prm.periodic_z)
+    return pair_contact_ds(dx, dz, uxi - pf[j, UX], uzi - pf[j, UZ], ri + pf[j, RADIUS])
+
+
+@kernel(inline=True)
+def _scan(pf, pi, head, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, best, bestj):
+    """Earliest contact of i (streamed to s) with the disks in a block of cells."""
+    xi = pf[i, X]
+    zi = pf[i, Z]
+    uxi = pf[i, UX]
+    uzi = pf[i, UZ]
+    ri = pf[i, RADIUS]
+    for kz in range(zlo, zhi + 1):
+        cz = wrap(kz, prm.ncz) if zw else kz
+        for kx in range(xlo, xhi + 1):
+            cx = wrap(kx, prm.ncx) if xw else kx
+            j = head[cx + prm.ncx * cz]
+            while j >= 0:
+                if j != i:
+                    ds = _pair_ds(pf, prm, j, s, xi, zi, uxi, uzi, ri)
+                    if ds < best:
+                        best = ds
+                        bestj = j
+                j = pi[j, NXT]
+    return best, bestj
+
+
+@kernel(inline=True)
+def _earliest(pf, i):
+    k = pf[i, COLL_S]
+    if pf[i, CROSS_S] < k:
+        k = pf[i, CROSS_S]
+    if pf[i, KICK_S] < k:
+        k = pf[i, KICK_S]
+    if pf[i, FORCE_S] < k:
+        k = pf[i, FORCE_S]
+    return k
+
+
+@kernel(inline=True)
+def _set_key(pf, tkey, tree, i):
+    calendar.update(tkey, tree, i, _earliest(pf, i))
+
+
+@kernel(inline=True)
+def _store_collision(pf, pi, prm, i, s, best, bestj):
+    sc = event_s(s, best, prm.gamma)
+    pf[i, COLL_S] = sc
+    if sc == INF:
+        bestj = NO_PARTNER
+    pi[i, PARTNER] = bestj
+    pi[i, PCOUNT] = pi[bestj, COUNT] if bestj >= 0 else 0
+
+
+@kernel(inline=True)
+def _store_crossing(pf, pi, prm, i, s):
+    ds, d = crossing_ds(pf[i, X], pf[i, Z], pf[i, UX], pf[i, UZ], pi[i, CELL], prm)
+    pf[i, CROSS_S] = event_s(s, ds, prm.gamma)
+    pi[i, CROSS_DIR] = d
+
+
+@kernel
+def predict(pf, pi, tkey, tree, head, large_ids, prm, i, s):
+    """All events of particle i (already streamed to s): walls, cells, large particles."""
+    best = INF
+    bestj = NO_PARTNER
+    x = pf[i, X]
+    z = pf[i, Z]
+    r = pf[i, RADIUS]
+    if not prm.periodic_x:
+        ds = wall_contact_ds(x, pf[i, UX], r, prm.lx)
+        if ds < best:
+            best = ds
+            bestj = WALL_XLO if pf[i, UX] < 0.0 else WALL_XHI
+    if not prm.periodic_z:
+        ds = wall_contact_ds(z, pf[i, UZ], r, prm.lz)
+        if ds < best:
+            best = ds
+            bestj = WALL_ZLO if pf[i, UZ] < 0.0 else WALL_ZHI
+    c = pi[i, CELL]
+    large = pi[i, LARGE] != 0
+    wx = prm.winx if large else 1
+    wz = prm.winz if large else 1
+    xlo, xhi, xw = cell_range(c % prm.ncx, wx, prm.ncx, prm.periodic_x)
+    zlo, zhi, zw = cell_range(c // prm.ncx, wz, prm.ncz, prm.periodic_z)
+    best, bestj = _scan(pf, pi, head, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, best, bestj)
+    for j in large_ids:
+        if j != i:
+            ds = _pair_ds(pf, prm, j, s, x, z, pf[i, UX], pf[i, UZ], r)
+            if ds < best:
+                best = ds
+                bestj = j
+    _store_collision(pf, pi, prm, i, s, best, bestj)
+    _store_crossing(pf, pi, prm, i, s)
+    _set_key(pf, tkey, tree, i)
+
+
+@kernel
+def _predict_after_crossing(pf, pi, tkey, tree, head, prm, i, s, d):
+    """After i moved one cell in direction d, scan only the strip that became adjacent; the
+    stored collision (valid or stale) stays unless a new one comes earlier."""
+    c = pi[i, CELL]
+    cx = c % prm.ncx
+    cz = c // prm.ncx
+    large = pi[i, LARGE] != 0
+    wx = prm.winx if large else 1
+    wz = prm.winz if large else 1
+    if d < 2:
+        xlo, xhi, xw = new_strip(cx, 1 if d == 1 else -1, wx, prm.ncx, prm.periodic_x)
+        zlo, zhi, zw = cell_range(cz, wz, prm.ncz, prm.periodic_z)
+    else:
+        xlo, xhi, xw = cell_range(cx, wx, prm.ncx, prm.periodic_x)
+        zlo, zhi, zw = new_strip(cz, 1 if d == 3 else -1, wz, prm.ncz, prm.periodic_z)
+    if xlo <= xhi and zlo <= zhi:
+        best, bestj = _scan(pf, pi, head, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, INF, NO_PARTNER)
+        if event_s(s, best, prm.gamma) < pf[i, COLL_S]:
+            _store_collision(pf, pi, prm, i, s, best, bestj)
+    _store_crossing(pf, pi, prm, i, s)
+    _set_key(pf, tkey, tree, i)
+
+
+# ----------------------------------------------------------------------------- event handlers
+@kernel
+def _pair_collision(pf, pi, counters, accum, pairs, prm, i, j, s):
+    stream(pf, i, s)
+    stream(pf, j, s)
+    dx = minimum_image(pf[i, X] - pf[j, X], prm.lx, prm.periodic_x)
+    dz = minimum_image(pf[i, Z] - pf[j, Z], prm.lz, prm.periodic_z)
+    impulse, guarded = collide(pf, i, j, s, dx, dz, prm)
+    counters[C_COLLISIONS] += 1
+    if guarded:
+        counters[C_GUARDED] += 1
+    a = pi[i, SPECIES]
+    b = pi[j, SPECIES]
+    if a > b:
+        a, b = b, a
+    pairs[a, b] += 1
+    accum[F_VIRIAL] += (pf[i, RADIUS] + pf[j, RADIUS]) * impulse
+    pf[i, LAST_COLL] = s
+    pf[j, LAST_COLL] = s
+    pi[i, COUNT] += 1
+    pi[j, COUNT] += 1
+
+
+@kernel
+def _wall_collision(pf, pi, counters, accum, prm, i, code, s):
+    stream(pf, i, s)
+    axis = 0 if (code == WALL_XLO or code == WALL_XHI) else 1
+    u = pf[i, UX + axis]
+    outward = u > 0.0 if (code == WALL_XHI or code == WALL_ZHI) else u < 0.0
+    if outward:
+        f = decay(s, prm.gamma)
+        eps, guarded = wall_restitution_for(pf, i, s, u * f, prm)
+        du = reflect(pf, i, axis, eps)
+        accum[F_WALL_IMPULSE] += pf[i, MASS] * du * f
+        counters[C_WALL] += 1
+        if guarded:
+            counters[C_GUARDED] += 1
+        pf[i, LAST_COLL] = s
+        pi[i, COUNT] += 1
+
+
+@kernel
+def _crossing(pf, pi, tkey, tree, head, counters, prm, i, s):
+    stream(pf, i, s)
+    d = pi[i, CROSS_DIR]
+    c = pi[i, CELL]
+    cx = c % prm.ncx
+    cz = c // prm.ncx
+    if d == 0:
+        cx -= 1
+        if cx < 0:
+            cx += prm.ncx
+            pf[i, X] += prm.lx
+            pi[i, IMAGE_X] -= 1
+    elif d == 1:
+        cx += 1
+        if cx == prm.ncx:
+            cx = 0
+            pf[i, X] -= prm.lx
+            pi[i, IMAGE_X] += 1
+    elif d == 2:
+        cz -= 1
+        if cz < 0:
+            cz += prm.ncz
+            pf[i, Z] += prm.lz
+            pi[i, IMAGE_Z] -= 1
+    else:
+        cz += 1
+        if cz == prm.ncz:
+            cz = 0
+            pf[i, Z] -= prm.lz
+            pi[i, IMAGE_Z] += 1
+    nc = cx + prm.ncx * cz
+    if pi[i, LARGE]:
+        pi[i, CELL] = nc
+    else:
+        remove(pi, head, i)
+        insert(pi, head, i, nc)
+    counters[C_CROSSINGS] += 1
+    _predict_after_crossing(pf, pi, tkey, tree, head, prm, i, s, d)
+
+
+@kernel
+def _kick(pf, pi, head, large_ids, counters, accum, prm, i, s, rng):
+    """Stochastic kick started by i; returns the pair-kick partner (-1 for a single kick)."""
+    j = -1
+    stream(pf, i, s)
+    dpx = prm.kick_amplitude * rng.standard_normal()
+    dpz = prm.kick_amplitude * rng.standard_normal()
+    accum[F_KICK_ENERGY] += apply_impulse(pf, pi, prm, i, s, dpx, dpz)
+    counters[C_KICKS] += 1
+    if prm.kick_mode == 2:
+        j, fallback = choose_partner(pf, pi, head, large_ids, prm, i, s, rng)
+        if fallback:
+            counters[C_KICK_FALLBACK] += 1
+        stream(pf, j, s)
+        accum[F_KICK_ENERGY] += apply_impulse(pf, pi, prm, j, s, -dpx, -dpz)
+    pf[i, KICK_T] += prm.kick_mean_interval * rng.standard_exponential()
+    pf[i, KICK_S] = s_of_t(pf[i, KICK_T], prm.gamma)
+    return j
+
+
+@kernel
+def _force_kick(pf, pi, force, counters, accum, prm, i, s):
+    stream(pf, i, s)
+    dpx = force[i, 0] * prm.force_interval
+    dpz = force[i, 1] * prm.force_interval
+    apply_impulse(pf, pi, prm, i, s, dpx, dpz)
+    accum[F_FORCE_IMPULSE_X] += dpx
+    accum[F_FORCE_IMPULSE_Z] += dpz
+    counters[C_FORCE_KICKS] += 1
+    pf[i, FORCE_T] += prm.force_interval
+    pf[i, FORCE_S] = s_of_t(pf[i, FORCE_T], prm.gamma)
+
+
+# ----------------------------------------------------------------------------- the loop
+@kernel
+def advance(w, prm, rng, s_end, max_events, watch_events, max_event_rate):
+    """Process events with rescaled time < s_end.
+
+    Returns (status, s_reached, events_done). Stops early after ``max_events`` events
+    (ST_BUDGET; call again) or when more than ``max_event_rate`` events per unit real time
+    occur over a window of ``watch_events`` events (ST_WATCHDOG).
+    """
+    pf, pi, tkey, tree, head, large_ids, force, counters, accum, pairs = w
+    n_done = 0
+    s_watch = -1.0
+    n_watch = 0
+    while True:
+        i, s = calendar.top(tkey, tree)
+        if not (s < s_end):
+            if math.isnan(s):
+                return ST_NAN, s, n_done
+            return ST_DONE, s_end, n_done
+        if n_done >= max_events:
+            return ST_BUDGET, s, n_done
+        n_done += 1
+        counters[C_EVENTS] += 1
+        n_watch += 1
+        if n_watch >= watch_events:
+            if s_watch >= 0.0:
+                dt = t_of_s(s, prm.gamma) - t_of_s(s_watch, prm.gamma)
+                if n_watch > max_event_rate * dt:
+                    return ST_WATCHDOG, s, n_done
+            n_watch = 0
+            s_watch = s
+        # every handler leaves at most two particles (a, b) that need a full prediction
+        a = i
+        b = -1
+        if s == pf[i, COLL_S]:
+            j = pi[i, PARTNER]
+            if j >= 0:
+                if pi[j, COUNT] != pi[i, PCOUNT]:
+                    counters[C_STALE] += 1
+                    stream(pf, i, s)
+                else:
+                    _pair_collision(pf, pi, counters, accum, pairs, prm, i, j, s)
+                    b = j
+            else:
+                _wall_collision(pf, pi, counters, accum, prm, i, j, s)
+        elif s == pf[i, CROSS_S]:
+            _crossing(pf, pi, tkey, tree, head, counters, prm, i, s)
+            a = -1
+        elif s == pf[i, KICK_S]:
+            b = _kick(pf, pi, head, large_ids, counters, accum, prm, i, s, rng)
+        else:
+            _force_kick(pf, pi, force, counters, accum, prm, i, s)
+        for k in range(2):
+            q = a if k == 0 else b
+            if q >= 0:
+                predict(pf, pi, tkey, tree, head, large_ids, prm, q, s)
+
+
+# ----------------------------------------------------------------------------- epochs
+@kernel(inline=True)
+def _rescale_s(x, s_e, f):
+    """Rescaled time x of the old epoch in the epoch starting at s_e (f = decay(s_e))."""
+    if x == INF:
+        return INF
+    y = (x - s_e) / f
+    return y if y > 0.0 else 0.0
+
+
+@kernel
+def rebase(w, prm, s_e):
+    """Start a new epoch at rescaled time s_e: stream everyone to s_e, turn scaled velocities
+    into true ones, shift every stored time. Event order is preserved; the tree is rebuilt."""
+    pf = w.pf
+    f = decay(s_e, prm.gamma)
+    t_e = t_of_s(s_e, prm.gamma)
+    n = pf.shape[0]
+    for i in range(n):
+        stream(pf, i, s_e)
+        pf[i, UX] *= f
+        pf[i, UZ] *= f
+        pf[i, SCLOCK] = 0.0
+        last = pf[i, LAST_COLL]
+        if last != -INF:
+            # keep it only while the TC guard could still see it
+            if prm.tc_s > 0.0 and s_e - last < (1.0 - prm.gamma * last) * prm.tc_s:
+                pf[i, LAST_COLL] = (last - s_e) / f
+            else:
+                pf[i, LAST_COLL] = -INF
+        pf[i, COLL_S] = _rescale_s(pf[i, COLL_S], s_e, f)
+        pf[i, CROSS_S] = _rescale_s(pf[i, CROSS_S], s_e, f)
+        pf[i, KICK_T] -= t_e
+        pf[i, KICK_S] = s_of_t(pf[i, KICK_T], prm.gamma)
+        pf[i, FORCE_T] -= t_e
+        pf[i, FORCE_S] = s_of_t(pf[i, FORCE_T], prm.gamma)
+        w.tkey[w.tree.shape[0] // 2 + i] = _earliest(pf, i)
+    calendar.build(w.tkey, w.tree, n)
+
+
+@kernel
+def start(w, prm):
+    """Build cells and predict every particle's events (KICK_T and FORCE_T already set);
+    all particles must be at clock 0 with true velocities."""
+    pf = w.pf
+    build_cells(pf, w.pi, w.head, prm)
+    n = pf.shape[0]
+    w.tkey[:] = INF
+    calendar.build(w.tkey, w.tree, n)
+    for i in range(n):
+        pf[i, KICK_S] = s_of_t(pf[i, KICK_T], prm.gamma)
+        pf[i, FORCE_S] = s_of_t(pf[i, FORCE_T], prm.gamma)
+    for i in range(n):
+        predict(w.pf, w.pi, w.tkey, w.tree, w.head, w.large_ids, prm, i, 0.0)

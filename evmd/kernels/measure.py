@@ -1,0 +1,56 @@
+"""Measurements on a synchronised state (all particles at the same rescaled time)."""
+
+import numpy as np
+
+from .boundaries import minimum_image
+from .cells import cell_range, wrap
+from .layout import CELL, LARGE, NXT, RADIUS, X, Z
+from ._jit import kernel
+
+
+@kernel(inline=True)
+def _rel_gap(pf, prm, i, j):
+    dx = minimum_image(pf[i, X] - pf[j, X], prm.lx, prm.periodic_x)
+    dz = minimum_image(pf[i, Z] - pf[j, Z], prm.lz, prm.periodic_z)
+    sig = pf[i, RADIUS] + pf[j, RADIUS]
+    return (np.sqrt(dx * dx + dz * dz) - sig) / sig
+
+
+@kernel
+def min_gap(w, prm):
+    """Smallest relative gap (r_ij - sigma_ij)/sigma_ij over all pairs that could touch, and
+    the pair (uses the cell lists, so no touching pair is missed)."""
+    pf = w.pf
+    pi = w.pi
+    best = np.inf
+    bi = -1
+    bj = -1
+    for i in range(pf.shape[0]):
+        large = pi[i, LARGE] != 0
+        c = pi[i, CELL]
+        wx = prm.winx if large else 1
+        wz = prm.winz if large else 1
+        xlo, xhi, xw = cell_range(c % prm.ncx, wx, prm.ncx, prm.periodic_x)
+        zlo, zhi, zw = cell_range(c // prm.ncx, wz, prm.ncz, prm.periodic_z)
+        for kz in range(zlo, zhi + 1):
+            cz = wrap(kz, prm.ncz) if zw else kz
+            for kx in range(xlo, xhi + 1):
+                cx = wrap(kx, prm.ncx) if xw else kx
+                j = w.head[cx + prm.ncx * cz]
+                while j >= 0:
+                    if j > i or (large and j != i):
+                        g = _rel_gap(pf, prm, i, j)
+                        if g < best:
+                            best = g
+                            bi = i
+                            bj = j
+                    j = pi[j, NXT]
+        if large:
+            for j in w.large_ids:
+                if j > i:
+                    g = _rel_gap(pf, prm, i, j)
+                    if g < best:
+                        best = g
+                        bi = i
+                        bj = j
+    return best, bi, bj

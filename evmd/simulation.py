@@ -1,0 +1,441 @@
+"""The public simulation API: a ``Simulation`` holds a state and runs the event loop.
+
+    import evmd
+    sim = evmd.Simulation({"system": {"n": 500, "packing_fraction": 0.3}}, seed=1)
+    sim.run(duration=10.0)              # [time]
+    print(sim.state.temperature(), sim.counters["collisions"])
+
+A run is a pure function of (config, seed): the seed feeds one numpy SeedSequence whose
+children drive the start state and the event loop; nothing global is touched.
+
+Operations (observable sampling, writers, checkpoints) are attached with ``add_operation`` and
+triggered at multiples of their interval; the event loop stops exactly at those times and all
+particles are brought to that time before an operation runs.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from . import theory
+from .config import Config, ConfigError, as_config
+from .kernels import calendar
+from .kernels import engine
+from .kernels.dynamics import s_of_t
+from .kernels import layout as L
+from .kernels.layout import ST_BUDGET, ST_DONE, ST_NAN, ST_WATCHDOG, Params, World
+from .kernels.measure import min_gap as _min_gap
+from .state import INTRUDER, State
+
+
+class SimulationError(RuntimeError):
+    """The event loop stopped because the dynamics went wrong (collapse, NaN)."""
+
+
+@dataclass
+class Derived:
+    """Quantities computed from the config and the start state (stored with every run)."""
+
+    lx: float
+    lz: float
+    n_particles: int
+    packing_fraction: float
+    enskog_frequency: float
+    """omega_E of the fluid at the target temperature [1/time]"""
+    m_eff: float
+    """1/(2 <1/m>) over the fluid; = m_s m_b/(m_s+m_b) for 50:50 (Eq. 6) [m_s]"""
+    kick_kind: str
+    kick_frequency: float
+    """f_dr: rate at which each particle takes part in kicks [1/time]"""
+    kick_amplitude: float
+    """p_dr (Eq. 7) [m_s R_s/time]"""
+    force_interval: float
+    """Delta t of Eq. 3 [time] (inf without a force)"""
+    ncx: int
+    ncz: int
+    cell_width_x: float
+    cell_width_z: float
+    expected_event_rate: float
+    """rough events per unit time, for the watchdog [1/time]"""
+
+    def to_dict(self):
+        return asdict(self)
+
+
+def _fluid_composition(cfg: Config):
+    s = cfg.system
+    radii = np.array([s.small_radius, s.big_radius])
+    masses = np.array([s.small_mass, s.big_mass])
+    x = np.array([s.small_fraction, 1.0 - s.small_fraction])
+    return radii, masses, x
+
+
+def derive(cfg: Config, state: State) -> Derived:
+    """Resolve "auto" settings, Eq. (7) and the cell grid for this config and state."""
+    radii, masses, x = _fluid_composition(cfg)
+    eta = state.packing_fraction
+    omega = theory.enskog_frequency(min(eta, 0.95), radii, masses, x,
+                                    cfg.driving.temperature, cfg.driving.contact_model)
+    m_eff = 1.0 / (2.0 * np.sum(x / masses))
+    d = cfg.dynamics
+    kind = cfg.driving.kind
+    if kind == "auto":
+        if d.friction > 0:
+            kind = "single"
+        elif d.restitution < 1.0 or d.wall_restitution < 1.0:
+            kind = "pair"
+        else:
+            kind = "none"
+    f_dr = omega if cfg.driving.frequency == "enskog" else float(cfg.driving.frequency)
+    p_dr = theory.driving_amplitude(cfg.driving.temperature, d.friction, d.restitution,
+                                    omega, m_eff, f_dr) if kind != "none" else 0.0
+    if kind != "none" and p_dr == 0.0:
+        kind = "none"
+    it = cfg.intruder
+    if it.enabled and it.force != 0.0:
+        force_dt = 1e-4 / omega if it.kick_interval == "auto" else float(it.kick_interval)
+    else:
+        force_dt = math.inf
+    # cell grid: cells at least as wide as the largest fluid contact distance
+    fluid = state.species != INTRUDER
+    r_fluid = float(state.radii[fluid].max()) if fluid.any() else float(state.radii.max())
+    w_min = max(2.0 * r_fluid, cfg.system.cell_size)
+    box = state.box
+    ncx = _cells_along(box.lx, w_min)
+    ncz = _cells_along(box.lz, w_min)
+    for axis, nc, length, periodic in (("x", ncx, box.lx, box.periodic_x),
+                                       ("z", ncz, box.lz, box.periodic_z)):
+        if nc < (3 if periodic else 1):
+            raise ConfigError(
+                f"box length L{axis} = {length:.4g} holds {nc} cell(s) of width >= {w_min:.4g}; "
+                f"a periodic axis needs at least 3 (increase system.n or change "
+                f"system.aspect_ratio/cell_size)")
+    n = state.n
+    v_th = math.sqrt(cfg.driving.temperature / masses.min())
+    rate = n * (omega / 2 + f_dr * (kind != "none") + 4.0 * v_th / w_min)
+    if math.isfinite(force_dt):
+        rate += 1.0 / force_dt
+    return Derived(box.lx, box.lz, n, eta, omega, m_eff, kind, f_dr if kind != "none" else 0.0,
+                   p_dr, force_dt, ncx, ncz, box.lx / ncx, box.lz / ncz, rate)
+
+
+def _cells_along(length, w_min):
+    nc = int(math.floor(length / w_min))
+    # keep a margin so that cell width > contact distance even after rounding
+    while nc > 1 and length / nc < w_min * (1.0 + 1e-12):
+        nc -= 1
+    return max(nc, 1)
+
+
+class Simulation:
+    """Event-driven simulation of the driven granular disk fluid of the paper (Eq. 4).
+
+    Parameters
+    ----------
+    config : Config | dict | path
+        The run configuration (see evmd.config); dicts and TOML files are validated.
+    seed : int, optional
+        Root seed; defaults to ``config.run.seed``.
+    state : State, optional
+        Start state; default: built from the config (random placement, Maxwellian velocities
+        at ``driving.temperature``).
+    """
+
+    def __init__(self, config=None, seed: int | None = None, state: State | None = None):
+        self.config = as_config(config)
+        cfg = self.config
+        self.seed = int(cfg.run.seed if seed is None else seed)
+        if self.seed < 0:
+            raise ConfigError(f"seed = {self.seed} is not allowed; allowed: an integer >= 0")
+        init_seq, loop_seq = np.random.SeedSequence(self.seed).spawn(2)
+        if state is None:
+            from .packing import start_state  # dense states come from the packing module
+            state = start_state(cfg, np.random.default_rng(init_seq))
+        else:
+            state = state.copy()
+        validate_state(state)
+        self.start_meta = dict(state.meta)
+        self.derived = derive(cfg, state)
+        self.rng = np.random.Generator(np.random.PCG64(loop_seq))
+        self.time = float(state.time)
+        self.box = state.box
+        self._build_arrays(state)
+        self._operations = []
+        self.wall_seconds = 0.0
+        self._warm = False
+
+    # ------------------------------------------------------------------ setup
+    def _build_arrays(self, state: State):
+        cfg, der = self.config, self.derived
+        n = state.n
+        large = state.species == INTRUDER
+        kickable = np.full(n, der.kick_kind != "none")
+        force = np.zeros((n, 2))
+        if cfg.intruder.enabled:
+            force[large, 0] = cfg.intruder.force
+            if not cfg.driving.kick_intruder:
+                kickable[large] = False
+        d = cfg.dynamics
+        guarded = d.restitution < 1.0 or d.wall_restitution < 1.0
+        tc = d.tc_time if (guarded and d.collapse_guard in ("tc", "both")) else 0.0
+        vg = d.guard_velocity if (guarded and d.collapse_guard in ("velocity", "both")) else 0.0
+        r_fluid = float(state.radii[~large].max()) if (~large).any() else 0.0
+        reach = float(state.radii.max()) + r_fluid
+        kick_mode = {"none": 0, "single": 1, "pair": 2}[der.kick_kind]
+        mean_interval = math.inf
+        if kick_mode:
+            mean_interval = (1.0 if kick_mode == 1 else 2.0) / der.kick_frequency
+        self.prm = Params(
+            gamma=float(d.friction), restitution=float(d.restitution),
+            wall_restitution=float(d.wall_restitution), lx=float(self.box.lx),
+            lz=float(self.box.lz), periodic_x=bool(self.box.periodic_x),
+            periodic_z=bool(self.box.periodic_z), ncx=int(der.ncx), ncz=int(der.ncz),
+            wx=float(der.cell_width_x), wz=float(der.cell_width_z),
+            winx=int(math.ceil(reach / der.cell_width_x)),
+            winz=int(math.ceil(reach / der.cell_width_z)),
+            tc_s=float(s_of_t(tc, d.friction)), guard_velocity=float(vg), kick_mode=kick_mode,
+            kick_amplitude=float(der.kick_amplitude), kick_mean_interval=float(mean_interval),
+            kick_range=float(cfg.driving.kick_range), force_interval=float(der.force_interval))
+        pf = np.zeros((n, L.NF))
+        pf[:, L.X:L.Z + 1] = state.positions
+        pf[:, L.UX:L.UZ + 1] = state.velocities
+        pf[:, L.RADIUS] = state.radii
+        pf[:, L.MASS] = state.masses
+        pf[:, L.INV_MASS] = 1.0 / state.masses
+        pf[:, L.LAST_COLL] = -np.inf
+        pf[:, L.KICK_T] = np.inf
+        if kick_mode:
+            k = np.flatnonzero(kickable)
+            pf[k, L.KICK_T] = mean_interval * self.rng.standard_exponential(len(k))
+        pf[:, L.FORCE_T] = np.inf
+        # force kicks at (k - 1/2) Delta t: the midpoint rule, exact impulse F t at t = k Delta t
+        pf[np.any(force != 0.0, axis=1), L.FORCE_T] = 0.5 * der.force_interval
+        pi = np.zeros((n, L.NI), dtype=np.int64)
+        pi[:, L.SPECIES] = state.species
+        pi[:, L.IMAGE_X:L.IMAGE_Z + 1] = state.image
+        pi[:, L.LARGE] = large
+        pi[:, L.KICKABLE] = kickable
+        pi[:, L.PARTNER] = L.NO_PARTNER
+        self.w = World(
+            pf=pf, pi=pi, tkey=np.full(calendar.tree_size(n), np.inf),
+            tree=np.zeros(calendar.tree_size(n), dtype=np.int64),
+            head=np.full(der.ncx * der.ncz, -1, dtype=np.int64),
+            large_ids=np.flatnonzero(large).astype(np.int64), force=force,
+            counters=np.zeros(L.N_COUNTERS, dtype=np.int64), accum=np.zeros(L.N_ACCUMULATORS),
+            pairs=np.zeros((L.N_SPECIES, L.N_SPECIES), dtype=np.int64))
+        engine.start(self.w, self.prm)
+
+    # ------------------------------------------------------------------ state access
+    @property
+    def positions(self) -> np.ndarray:
+        """View of the positions [R_s] (valid between runs, when all clocks agree)."""
+        return self.w.pf[:, L.X:L.Z + 1]
+
+    @property
+    def velocities(self) -> np.ndarray:
+        """View of the velocities [R_s/time] (valid between runs)."""
+        return self.w.pf[:, L.UX:L.UZ + 1]
+
+    @property
+    def radii(self) -> np.ndarray:
+        return self.w.pf[:, L.RADIUS]
+
+    @property
+    def masses(self) -> np.ndarray:
+        return self.w.pf[:, L.MASS]
+
+    @property
+    def species(self) -> np.ndarray:
+        return self.w.pi[:, L.SPECIES]
+
+    @property
+    def image(self) -> np.ndarray:
+        return self.w.pi[:, L.IMAGE_X:L.IMAGE_Z + 1]
+
+    @property
+    def state(self) -> State:
+        """Copy of the current (synchronised) state."""
+        return State(self.positions.copy(), self.velocities.copy(), self.radii.copy(),
+                     self.masses.copy(), self.species.copy(), self.box, self.image.copy(),
+                     self.time)
+
+    @property
+    def n(self) -> int:
+        return self.w.pf.shape[0]
+
+    @property
+    def intruder_index(self) -> int:
+        """Index of the intruder, -1 without one."""
+        idx = np.flatnonzero(self.species == INTRUDER)
+        return int(idx[0]) if len(idx) else -1
+
+    @property
+    def counters(self) -> dict:
+        """Cumulative event counters and accumulators since the start."""
+        c, a = self.w.counters, self.w.accum
+        out = {name: int(c[k]) for k, name in L.COUNTER_NAMES.items()}
+        out["virial"] = float(a[L.F_VIRIAL])
+        out["wall_impulse"] = float(a[L.F_WALL_IMPULSE])
+        out["force_impulse_x"] = float(a[L.F_FORCE_IMPULSE_X])
+        out["force_impulse_z"] = float(a[L.F_FORCE_IMPULSE_Z])
+        out["kick_energy"] = float(a[L.F_KICK_ENERGY])
+        pc = self.w.pairs
+        for x in range(L.N_SPECIES):
+            for y in range(x, L.N_SPECIES):
+                if pc[x, y]:
+                    out[f"collisions_{_SP[x]}_{_SP[y]}"] = int(pc[x, y])
+        return out
+
+    def min_gap(self):
+        """(smallest (r_ij - sigma_ij)/sigma_ij, i, j) of the current state."""
+        g, i, j = _min_gap(self.w, self.prm)
+        return float(g), int(i), int(j)
+
+    # ------------------------------------------------------------------ operations
+    def add_operation(self, op):
+        """Attach an operation: an object with ``interval`` [time] and ``__call__(sim)``
+        (optional ``attach(sim)`` and ``finish(sim)``). Called at every multiple of interval,
+        including t = 0 if the simulation has not advanced yet."""
+        if not (op.interval > 0 and math.isfinite(op.interval)):
+            raise ConfigError(f"operation interval = {op.interval} must be finite and > 0")
+        k = math.floor(self.time / op.interval + 1e-9)
+        if k * op.interval < self.time - 1e-12 * max(1.0, self.time):
+            k += 1
+        self._operations.append([op, k])
+        if hasattr(op, "attach"):
+            op.attach(self)
+        return op
+
+    def _trigger(self, at_time):
+        for entry in self._operations:
+            op, k = entry
+            if k * op.interval == at_time:
+                op(self)
+                entry[1] = k + 1
+
+    def _next_operation_time(self):
+        times = [k * op.interval for op, k in self._operations]
+        return min(times) if times else math.inf
+
+    # ------------------------------------------------------------------ running
+    def _warm_up(self):
+        """Compile (or load from cache) the event loop outside the timed region."""
+        if not self._warm:
+            engine.advance(self.w, self.prm, self.rng, 0.0, 0, 1, 1.0)
+            self._warm = True
+
+    def run(self, until: float | None = None, duration: float | None = None,
+            progress=None, events_per_call: int = 1 << 21):
+        """Advance to time ``until`` (or by ``duration``) [time].
+
+        progress: optional callable(sim, events_in_call) called at least every
+        ``events_per_call`` events (for progress bars and wall-time checkpoints).
+        """
+        if (until is None) == (duration is None):
+            raise ValueError("give exactly one of until= or duration=")
+        target = float(until) if until is not None else self.time + float(duration)
+        if not math.isfinite(target) or target < self.time:
+            raise ValueError(f"until = {target} is before the current time {self.time}")
+        self._warm_up()
+        gamma = self.prm.gamma
+        max_epoch = 1.0 / gamma if gamma > 0 else math.inf
+        watch = max(100_000, 20 * self.n)
+        max_rate = self.config.run.watchdog_factor * self.derived.expected_event_rate
+        self._trigger(self.time)
+        while self.time < target:
+            t_stop = min(target, self._next_operation_time(), self.time + max_epoch)
+            s_end = float(s_of_t(t_stop - self.time, gamma))
+            while True:
+                t0 = _time.perf_counter()
+                status, s_now, n_done = engine.advance(
+                    self.w, self.prm, self.rng, s_end, events_per_call, watch, max_rate)
+                self.wall_seconds += _time.perf_counter() - t0
+                if progress is not None:
+                    progress(self, n_done)
+                if status == ST_DONE:
+                    break
+                if status == ST_WATCHDOG:
+                    raise SimulationError(
+                        f"watchdog: more than {max_rate:.3g} events per unit time near t = "
+                        f"{self.time + _t_of_s(s_now, gamma):.6g} (run.watchdog_factor = "
+                        f"{self.config.run.watchdog_factor} x the Enskog estimate); this is "
+                        f"inelastic collapse or a jammed state; use dynamics.collapse_guard = "
+                        f"\"tc\" or a larger dynamics.tc_time")
+                if status == ST_NAN:
+                    raise SimulationError(f"non-finite event time near t = {self.time}")
+                assert status == ST_BUDGET
+            engine.rebase(self.w, self.prm, s_end)
+            self.time = t_stop
+            self._trigger(self.time)
+        return self
+
+    def finish(self):
+        """Tell operations that the run is over (writers close their files)."""
+        for op, _ in self._operations:
+            if hasattr(op, "finish"):
+                op.finish(self)
+
+
+_SP = ("small", "big", "intruder")
+
+
+def _t_of_s(s, gamma):
+    if gamma == 0:
+        return s
+    return -math.log1p(-gamma * s) / gamma if gamma * s < 1 else math.inf
+
+
+def validate_state(state: State):
+    """Refuse a start state with overlaps, particles outside the box or non-finite values;
+    the message names the offending particles."""
+    from scipy.spatial import cKDTree
+
+    n = state.n
+    box = state.box
+    for name, arr in (("positions", state.positions), ("velocities", state.velocities),
+                      ("radii", state.radii), ("masses", state.masses)):
+        bad = ~np.isfinite(arr)
+        if bad.any():
+            i = int(np.argwhere(bad)[0][0])
+            raise ConfigError(f"start state: particle {i} has non-finite {name} {arr[i]}")
+    if np.any(state.radii <= 0) or np.any(state.masses <= 0):
+        raise ConfigError("start state: radii and masses must be > 0")
+    for axis, length, periodic in ((0, box.lx, box.periodic_x), (1, box.lz, box.periodic_z)):
+        x = state.positions[:, axis]
+        if periodic:
+            out = (x < 0) | (x >= length)
+            lo = 0.0
+            hi = length
+        else:
+            out = (x < state.radii - 1e-12 * length) | (x > length - state.radii + 1e-12 * length)
+        if out.any():
+            i = int(np.flatnonzero(out)[0])
+            raise ConfigError(
+                f"start state: particle {i} at {'xz'[axis]} = {x[i]:.12g} is outside the box "
+                f"[0, {length:.12g}]" + ("" if periodic else f" (radius {state.radii[i]:.6g}, walls)"))
+    boxsize = None
+    pos = state.positions.copy()
+    if box.periodic_x or box.periodic_z:
+        # cKDTree periodic wants all axes periodic; emulate a wall axis with a huge period
+        boxsize = np.array([box.lx if box.periodic_x else 1e6 * (box.lx + box.lz),
+                            box.lz if box.periodic_z else 1e6 * (box.lx + box.lz)])
+        pos = np.mod(pos, boxsize)
+    tree = cKDTree(pos, boxsize=boxsize)
+    pairs = tree.query_pairs(2.0 * float(state.radii.max()), output_type="ndarray")
+    if len(pairs):
+        d = pos[pairs[:, 0]] - pos[pairs[:, 1]]
+        if boxsize is not None:
+            d -= boxsize * np.round(d / boxsize)
+        r = np.hypot(d[:, 0], d[:, 1])
+        sig = state.radii[pairs[:, 0]] + state.radii[pairs[:, 1]]
+        over = (sig - r) > 1e-10 * sig
+        if over.any():
+            k = int(np.argmax(np.where(over, sig - r, -np.inf)))
+            i, j = pairs[k]
+            raise ConfigError(
+                f"start state: particles {i} and {j} overlap: distance {r[k]:.12g} < "
+                f"sigma {sig[k]:.12g}")

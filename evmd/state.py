@@ -1,0 +1,251 @@
+"""Particle state (positions, velocities, species) and start configurations.
+
+Species codes: 0 small fluid disk, 1 big fluid disk, 2 intruder. Fluid disks come first
+(indices 0..n-1, small then big), the intruder, if any, is the last particle.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numba as nb
+import numpy as np
+
+from .config import Config, ConfigError
+
+SMALL, BIG, INTRUDER = 0, 1, 2
+SPECIES_NAMES = ("small", "big", "intruder")
+
+
+@dataclass
+class Box:
+    """Rectangular box [0, lx) x [0, lz) [R_s]; ``boundary`` as in the config."""
+
+    lx: float
+    lz: float
+    boundary: str
+
+    @property
+    def periodic_x(self) -> bool:
+        return self.boundary in ("periodic", "periodic-x")
+
+    @property
+    def periodic_z(self) -> bool:
+        return self.boundary == "periodic"
+
+    @property
+    def area(self) -> float:
+        return self.lx * self.lz
+
+
+@dataclass
+class State:
+    """A synchronised state: all particles at the same time ``time``.
+
+    positions [R_s] (N, 2) in the box (wrapped on periodic axes); image (N, 2) periodic image
+    counters so that unwrapped = positions + image * (lx, lz); velocities [R_s/time] (N, 2);
+    radii [R_s]; masses [m_s]; species (0 small, 1 big, 2 intruder).
+    """
+
+    positions: np.ndarray
+    velocities: np.ndarray
+    radii: np.ndarray
+    masses: np.ndarray
+    species: np.ndarray
+    box: Box
+    image: np.ndarray = None
+    time: float = 0.0
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        n = len(self.radii)
+        self.positions = np.ascontiguousarray(self.positions, dtype=np.float64).reshape(n, 2)
+        self.velocities = np.ascontiguousarray(self.velocities, dtype=np.float64).reshape(n, 2)
+        self.radii = np.ascontiguousarray(self.radii, dtype=np.float64)
+        self.masses = np.ascontiguousarray(self.masses, dtype=np.float64)
+        self.species = np.ascontiguousarray(self.species, dtype=np.int64)
+        if self.image is None:
+            self.image = np.zeros((n, 2), dtype=np.int64)
+        self.image = np.ascontiguousarray(self.image, dtype=np.int64).reshape(n, 2)
+
+    @property
+    def n(self) -> int:
+        return len(self.radii)
+
+    @property
+    def intruder_index(self) -> int:
+        idx = np.flatnonzero(self.species == INTRUDER)
+        return int(idx[0]) if len(idx) else -1
+
+    @property
+    def packing_fraction(self) -> float:
+        return float(np.pi * np.sum(self.radii**2) / self.box.area)
+
+    def unwrapped_positions(self) -> np.ndarray:
+        return self.positions + self.image * np.array([self.box.lx, self.box.lz])
+
+    def kinetic_energy(self) -> float:
+        return float(0.5 * np.sum(self.masses[:, None] * self.velocities**2))
+
+    def temperature(self) -> float:
+        """T = sum m v^2 / (2N) (2D, k_B = 1)."""
+        return self.kinetic_energy() / self.n
+
+    def copy(self) -> "State":
+        return State(self.positions.copy(), self.velocities.copy(), self.radii.copy(),
+                     self.masses.copy(), self.species.copy(), Box(self.box.lx, self.box.lz,
+                     self.box.boundary), self.image.copy(), self.time, dict(self.meta))
+
+
+# ----------------------------------------------------------------------------- composition
+def composition(cfg: Config):
+    """Radii, masses and species of the configured particles (fluid first, intruder last)."""
+    s = cfg.system
+    n_small = int(round(s.small_fraction * s.n))
+    n_big = s.n - n_small
+    radii = [s.small_radius] * n_small + [s.big_radius] * n_big
+    masses = [s.small_mass] * n_small + [s.big_mass] * n_big
+    species = [SMALL] * n_small + [BIG] * n_big
+    if cfg.intruder.enabled:
+        radii.append(cfg.intruder.radius)
+        masses.append(cfg.intruder.mass)
+        species.append(INTRUDER)
+    return np.array(radii), np.array(masses), np.array(species, dtype=np.int64)
+
+
+def make_box(cfg: Config, radii) -> Box:
+    """Box whose area gives the configured packing fraction exactly (intruder included)."""
+    s = cfg.system
+    area = np.pi * np.sum(np.asarray(radii) ** 2) / s.packing_fraction
+    lz = math.sqrt(area / s.aspect_ratio)
+    lx = area / lz
+    return Box(lx, lz, s.boundary)
+
+
+def intruder_position(cfg: Config, box: Box):
+    pos = cfg.intruder.position
+    r = cfg.intruder.radius
+    if isinstance(pos, str):
+        if pos == "center":
+            return 0.5 * box.lx, 0.5 * box.lz
+        # "left": one intruder diameter from the left end
+        return (2.0 * r if not box.periodic_x else 2.0 * r), 0.5 * box.lz
+    x, z = float(pos[0]), float(pos[1])
+    if not box.periodic_x and not (r <= x <= box.lx - r):
+        raise ConfigError(f"intruder.position x = {x} is outside [{r}, {box.lx - r}] "
+                          f"(box lx = {box.lx:.6g}, walls)")
+    if not box.periodic_z and not (r <= z <= box.lz - r):
+        raise ConfigError(f"intruder.position z = {z} is outside [{r}, {box.lz - r}] "
+                          f"(box lz = {box.lz:.6g}, walls)")
+    return x % box.lx, z % box.lz
+
+
+# ----------------------------------------------------------------------------- placement
+@nb.njit(cache=True)
+def _rsa(pos, radii, order, fixed, lx, lz, px, pz, rng, max_attempts):
+    """Random sequential placement of disks in ``order`` avoiding overlaps. Particles with
+    fixed[i] keep their given position. Returns the number of placed particles."""
+    n = radii.shape[0]
+    rmax = radii.max()
+    w = 2.0 * rmax
+    ncx = max(1, int(lx / w))
+    ncz = max(1, int(lz / w))
+    wx = lx / ncx
+    wz = lz / ncz
+    head = -np.ones(ncx * ncz, dtype=np.int64)
+    nxt = -np.ones(n, dtype=np.int64)
+    placed = 0
+    attempts = 0
+    for k in range(n):
+        i = order[k]
+        r = radii[i]
+        while True:
+            if fixed[i]:
+                x = pos[i, 0]
+                z = pos[i, 1]
+            else:
+                attempts += 1
+                if attempts > max_attempts:
+                    return placed
+                x = rng.random() * lx if px else r + rng.random() * (lx - 2 * r)
+                z = rng.random() * lz if pz else r + rng.random() * (lz - 2 * r)
+            cx = min(int(x / wx), ncx - 1)
+            cz = min(int(z / wz), ncz - 1)
+            ok = True
+            for dz in range(-1, 2):
+                ccz = cz + dz
+                if pz:
+                    ccz %= ncz
+                elif ccz < 0 or ccz >= ncz:
+                    continue
+                for dx in range(-1, 2):
+                    ccx = cx + dx
+                    if px:
+                        ccx %= ncx
+                    elif ccx < 0 or ccx >= ncx:
+                        continue
+                    j = head[ccx + ncx * ccz]
+                    while j >= 0:
+                        ddx = x - pos[j, 0]
+                        ddz = z - pos[j, 1]
+                        if px:
+                            ddx -= lx * np.round(ddx / lx)
+                        if pz:
+                            ddz -= lz * np.round(ddz / lz)
+                        s = r + radii[j]
+                        if ddx * ddx + ddz * ddz < s * s * (1.0 + 1e-9):
+                            ok = False
+                            break
+                        j = nxt[j]
+                    if not ok:
+                        break
+                if not ok:
+                    break
+            if ok or fixed[i]:
+                break
+        pos[i, 0] = x
+        pos[i, 1] = z
+        c = cx + ncx * cz
+        nxt[i] = head[c]
+        head[c] = i
+        placed += 1
+    return placed
+
+
+RSA_LIMIT = 0.45  # random sequential placement stalls near 0.547 (disks); stay well below
+
+
+def random_placement(radii, box: Box, rng, fixed_positions=None, max_attempts_per_disk=2000):
+    """Overlap-free random positions (random sequential addition, largest disks first)."""
+    n = len(radii)
+    pos = np.zeros((n, 2))
+    fixed = np.zeros(n, dtype=np.bool_)
+    if fixed_positions:
+        for i, (x, z) in fixed_positions.items():
+            pos[i] = (x, z)
+            fixed[i] = True
+    order = np.argsort(-np.asarray(radii), kind="stable").astype(np.int64)
+    placed = _rsa(pos, np.asarray(radii, dtype=float), order, fixed, box.lx, box.lz,
+                  box.periodic_x, box.periodic_z, rng, max_attempts_per_disk * n)
+    if placed < n:
+        raise ConfigError(
+            f"system.packing_fraction = {np.pi * np.sum(np.asarray(radii) ** 2) / box.area:.4g} "
+            f"could not be reached by random placement ({placed} of {n} disks placed); "
+            f"random placement works up to about {RSA_LIMIT}; denser start states need "
+            f"compression (evmd prepare)")
+    return pos
+
+
+def maxwell_velocities(masses, temperature, rng, remove_drift=True):
+    """Maxwell-Boltzmann velocities at exactly ``temperature`` (T = sum m v^2/(2N)),
+    with zero total momentum if ``remove_drift``."""
+    masses = np.asarray(masses, dtype=float)
+    n = len(masses)
+    v = rng.standard_normal((n, 2)) * np.sqrt(temperature / masses)[:, None]
+    if remove_drift and n > 1:
+        v -= (masses[:, None] * v).sum(axis=0) / masses.sum()
+    t_now = 0.5 * np.sum(masses[:, None] * v**2) / n
+    if t_now > 0:
+        v *= math.sqrt(temperature / t_now)
+    return v
