@@ -1,0 +1,137 @@
+"""Analysis shared by both codes: the same functions get evmd's arrays and LAMMPS's.
+
+Inputs are evmd's conventions: observables as dicts of 1-D arrays named as in
+evmd.observables (time, temperature, intruder_x, ...) and frames as (time, positions (N, 2),
+velocities (N, 2), masses (N,), species (N,)) in evmd's (x, z) axes.
+
+* stationary temperature: time mean over t >= t_eq, sem by blocking (evmd.analysis.mean_sem);
+* intruder velocity: displacement over the window / its duration, sem from blocking the
+  per-interval velocities (evmd.analysis.rate_estimate, as `evmd summary`);
+* momentum front: P_x(x) = sum of m v_x of the fluid disks in each x bin (the z average up to
+  the factor 1/Lz); centre x_cm = sum x P / sum P and width Delta = sqrt(sum (x - x_cm)^2 P /
+  sum P); V_cm and V_br are the least-squares slopes of x_cm(t) and Delta(t) in a common time
+  window; error bars from independent replicas.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from evmd.analysis import Estimate, ensemble_mean, mean_sem, rate_estimate
+from evmd.state import INTRUDER
+
+
+def window(obs: dict, t_start: float) -> np.ndarray:
+    return obs["time"] >= t_start - 1e-9
+
+
+def stationary_mean(obs: dict, name: str, t_start: float) -> Estimate:
+    """Mean of observable ``name`` over t >= t_start with its blocking sem."""
+    return mean_sem(obs[name][window(obs, t_start)])
+
+
+def intruder_velocity(obs: dict, t_start: float) -> Estimate:
+    """Mean intruder velocity v_x over t >= t_start [R_s/time]."""
+    sel = window(obs, t_start)
+    return rate_estimate(obs["intruder_x"][sel], obs["time"][sel])
+
+
+def pooled(estimates) -> Estimate:
+    """Combine independent estimates of one quantity (replicas): inverse-variance weights
+    if all have a sem, else the ensemble mean of the values."""
+    est = [e for e in estimates if np.isfinite(e.mean)]
+    sems = np.array([e.sem for e in est])
+    if len(est) == 1:
+        return est[0]
+    if np.all(np.isfinite(sems)) and np.all(sems > 0):
+        w = 1.0 / sems**2
+        return Estimate(float(np.sum(w * [e.mean for e in est]) / w.sum()),
+                        float(1.0 / np.sqrt(w.sum())), len(est))
+    return ensemble_mean([e.mean for e in est])
+
+
+# ----------------------------------------------------------------------------- front
+def momentum_profile(x, vx, masses, lx: float, bins: int, species=None):
+    """(bin centres, P_x per bin) of the fluid disks (the intruder is left out: the front is
+    the momentum the fluid carries) [R_s, m_s R_s/time]."""
+    x = np.asarray(x, dtype=float)
+    w = np.asarray(masses, dtype=float) * np.asarray(vx, dtype=float)
+    if species is not None:
+        keep = np.asarray(species) != INTRUDER
+        x, w = x[keep], w[keep]
+    edges = np.linspace(0.0, lx, bins + 1)
+    p, _ = np.histogram(np.clip(x, 0.0, lx * (1 - 1e-15)), bins=edges, weights=w)
+    return 0.5 * (edges[1:] + edges[:-1]), p
+
+
+def front_moments(centres, profile) -> tuple[float, float]:
+    """(x_cm, Delta) of a momentum profile (nan if it carries no net momentum)."""
+    p = np.asarray(profile, dtype=float)
+    tot = p.sum()
+    if not tot > 0:
+        return float("nan"), float("nan")
+    xc = float(np.sum(centres * p) / tot)
+    var = float(np.sum((centres - xc) ** 2 * p) / tot)
+    return xc, float(np.sqrt(var)) if var > 0 else float("nan")
+
+
+@dataclass
+class FrontTrack:
+    """x_cm(t) and Delta(t) of one run, and the profiles they came from."""
+
+    time: np.ndarray
+    centre: np.ndarray
+    width: np.ndarray
+    centres: np.ndarray
+    profiles: np.ndarray
+
+
+def track_front(frames, lx: float, bins: int) -> FrontTrack:
+    """Front centre and width for each frame (time, positions, velocities, masses, species)."""
+    ts, xc, dw, prof = [], [], [], []
+    c = None
+    for t, pos, vel, m, sp in frames:
+        c, p = momentum_profile(pos[:, 0], vel[:, 0], m, lx, bins, sp)
+        a, b = front_moments(c, p)
+        ts.append(t)
+        xc.append(a)
+        dw.append(b)
+        prof.append(p)
+    return FrontTrack(np.array(ts), np.array(xc), np.array(dw), c, np.array(prof))
+
+
+def front_window(track: FrontTrack, lx: float, reach: float = 0.8,
+                 start_fraction: float = 0.25) -> tuple[float, float]:
+    """Fit window (t_lo, t_hi): t_hi is the last time before the front's leading part
+    (x_cm + 2 Delta) passes ``reach`` * lx (the far wall reflects it), t_lo = start_fraction
+    * t_hi (the front needs time to form). Computed once (from evmd) and used for both codes."""
+    lead = track.centre + 2.0 * track.width
+    ok = np.isfinite(lead) & (lead < reach * lx)
+    if not ok.any():
+        raise ValueError("the front never stays inside the box: sample more often")
+    first_bad = np.flatnonzero(~ok & (track.time > track.time[ok][0]))
+    t_hi = track.time[first_bad[0] - 1] if len(first_bad) else track.time[ok][-1]
+    return float(start_fraction * t_hi), float(t_hi)
+
+
+def _slope(t, y) -> Estimate:
+    sel = np.isfinite(y)
+    t, y = t[sel], y[sel]
+    if len(t) < 3:
+        return Estimate(float("nan"), float("nan"), len(t))
+    a = np.vstack([t, np.ones_like(t)]).T
+    coef, res, *_ = np.linalg.lstsq(a, y, rcond=None)
+    resid = y - a @ coef
+    s2 = resid @ resid / (len(t) - 2)
+    cov = s2 * np.linalg.inv(a.T @ a)
+    return Estimate(float(coef[0]), float(np.sqrt(cov[0, 0])), len(t))
+
+
+def front_speeds(track: FrontTrack, t_window) -> tuple[Estimate, Estimate]:
+    """(V_cm, V_br): slopes of x_cm(t) and Delta(t) in the window [R_s/time]; the sem here is
+    the least-squares one of a single run (residuals are correlated: use replicas)."""
+    lo, hi = t_window
+    sel = (track.time >= lo - 1e-9) & (track.time <= hi + 1e-9)
+    return _slope(track.time[sel], track.centre[sel]), _slope(track.time[sel], track.width[sel])
