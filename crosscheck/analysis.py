@@ -9,7 +9,7 @@ velocities (N, 2), masses (N,), species (N,)) in evmd's (x, z) axes.
   per-interval velocities (evmd.analysis.rate_estimate, as `evmd summary`);
 * momentum front: P_x(x) = sum of m v_x of the fluid disks in each x bin (the z average up to
   the factor 1/Lz); centre x_cm = sum x P / sum P and width Delta = sqrt(sum (x - x_cm)^2 P /
-  sum P); V_cm and V_br are the least-squares slopes of x_cm(t) and Delta(t) in a common time
+  sum P), both over the bins with P >= 10% of the peak; V_cm and V_br are the least-squares slopes of x_cm(t) and Delta(t) in a common time
   window; error bars from independent replicas.
 """
 
@@ -21,6 +21,8 @@ import numpy as np
 
 from evmd.analysis import Estimate, ensemble_mean, mean_sem, rate_estimate
 from evmd.state import INTRUDER
+
+FLOOR = 0.1
 
 
 def window(obs: dict, t_start: float) -> np.ndarray:
@@ -66,15 +68,18 @@ def momentum_profile(x, vx, masses, lx: float, bins: int, species=None):
     return 0.5 * (edges[1:] + edges[:-1]), p
 
 
-def front_moments(centres, profile) -> tuple[float, float]:
-    """(x_cm, Delta) of a momentum profile (nan if it carries no net momentum)."""
+def front_moments(centres, profile, floor: float = FLOOR) -> tuple[float, float]:
+    """(x_cm, Delta) of a momentum profile over the bins holding at least ``floor`` x the
+    peak value (thermal noise in the far bins would otherwise dominate the second moment);
+    nan if the profile has no positive peak."""
     p = np.asarray(profile, dtype=float)
-    tot = p.sum()
-    if not tot > 0:
+    if not p.max() > 0:
         return float("nan"), float("nan")
+    p = np.where(p >= floor * p.max(), p, 0.0)
+    tot = p.sum()
     xc = float(np.sum(centres * p) / tot)
     var = float(np.sum((centres - xc) ** 2 * p) / tot)
-    return xc, float(np.sqrt(var)) if var > 0 else float("nan")
+    return xc, float(np.sqrt(var))
 
 
 @dataclass
@@ -102,18 +107,26 @@ def track_front(frames, lx: float, bins: int) -> FrontTrack:
     return FrontTrack(np.array(ts), np.array(xc), np.array(dw), c, np.array(prof))
 
 
-def front_window(track: FrontTrack, lx: float, reach: float = 0.8,
+def front_window(track: FrontTrack, lx: float, force: float, reach: float = 0.8,
                  start_fraction: float = 0.25) -> tuple[float, float]:
-    """Fit window (t_lo, t_hi): t_hi is the last time before the front's leading part
-    (x_cm + 2 Delta) passes ``reach`` * lx (the far wall reflects it), t_lo = start_fraction
-    * t_hi (the front needs time to form). Computed once (from evmd) and used for both codes."""
+    """Fit window (t_lo, t_hi). The front has formed once the fluid carries at least half of
+    the impulse F t given to the intruder; t_hi is the last time before its leading part
+    (x_cm + 2 Delta) passes ``reach`` * lx (the far wall reflects it); t_lo = max(formation,
+    start_fraction * t_hi). Computed once (from evmd) and used for both codes."""
+    carried = track.profiles.sum(axis=1)
+    formed = np.flatnonzero(carried >= 0.5 * force * track.time)
+    formed = formed[track.time[formed] > 0]
+    if not len(formed):
+        raise ValueError("the fluid never carries half of the force impulse: no front")
+    k0 = formed[0]
     lead = track.centre + 2.0 * track.width
-    ok = np.isfinite(lead) & (lead < reach * lx)
-    if not ok.any():
-        raise ValueError("the front never stays inside the box: sample more often")
-    first_bad = np.flatnonzero(~ok & (track.time > track.time[ok][0]))
-    t_hi = track.time[first_bad[0] - 1] if len(first_bad) else track.time[ok][-1]
-    return float(start_fraction * t_hi), float(t_hi)
+    beyond = np.flatnonzero(lead[k0:] >= reach * lx)
+    k1 = k0 + (beyond[0] - 1 if len(beyond) else len(lead) - 1 - k0)
+    if k1 - k0 < 3:
+        raise ValueError("the front reaches the far wall before it can be fitted: sample more "
+                         "often or use a longer box")
+    t_hi = float(track.time[k1])
+    return max(float(track.time[k0]), start_fraction * t_hi), t_hi
 
 
 def _slope(t, y) -> Estimate:

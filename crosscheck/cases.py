@@ -256,7 +256,7 @@ def run_front(spec: FrontSpec, out: Path, seed: int = 1, nprocs=None, initial=No
                 ev = run_evmd(cfg, st, _seed(seed, eta, r, 1), t_run, spec.frame_interval,
                               spec.frame_interval)
                 tr_e = A.track_front(ev.frames, lx, spec.bins)
-                win = A.front_window(tr_e, lx)
+                win = A.front_window(tr_e, lx, spec.force)
                 # evmd ran past the window to find it; time the window alone (same seed: same run)
                 ev_w = run_evmd(cfg, st, _seed(seed, eta, r, 1), win[1], spec.frame_interval)
                 _cost(res, tag, "evmd", win[1], ev_w.wall_seconds, st.n)

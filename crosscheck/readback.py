@@ -36,7 +36,8 @@ def read_frames(dump, dt: float, t0: float = 0.0):
 
 
 def read_profiles(path, dt: float, t0: float = 0.0):
-    """fix ave/chunk output (bin/1d in x, sum of m vx per bin) -> (times, centres, P (T, B))."""
+    """fix ave/chunk output (bin/1d in x, sum of m vx per bin) -> (times, centres as
+    fractions of Lx (disks.in bins in reduced units), P (T, B))."""
     times, profiles, centres = [], [], None
     lines = [ln for ln in Path(path).read_text().splitlines() if ln and not ln.startswith("#")]
     k = 0
