@@ -125,6 +125,9 @@ def run_temperature(spec: TemperatureSpec, out: Path, seed: int = 1, nprocs=None
             if kn is None or cm.kn == 1e6:
                 row["lammps"] = _pair(est)
                 row["lammps_kn"] = cm.kn
+                for sp in ("small", "big"):
+                    row[f"lammps_T_{sp}"] = _pair(A.stationary_mean(
+                        lr.observables, f"temperature_{sp}", t_eq))
         if len(conv) > 1:
             res.series["stiffness"] = {"point": key, "evmd": row["evmd"], "runs": conv}
         if spec.langevin:
@@ -138,6 +141,9 @@ def run_temperature(spec: TemperatureSpec, out: Path, seed: int = 1, nprocs=None
                             nprocs=nprocs, inputs=inputs)
             row["lammps_langevin"] = _pair(A.stationary_mean(lr.observables, "temperature", t_eq))
             row["langevin_bath_T"] = tb
+            for sp in ("small", "big"):
+                row[f"langevin_T_{sp}"] = _pair(A.stationary_mean(
+                    lr.observables, f"temperature_{sp}", t_eq))
             _cost(res, key, f"lammps langevin ({lr.mode})", total, lr.wall_seconds, st.n)
         for sp in ("small", "big"):
             row[f"evmd_T_{sp}"] = _pair(A.stationary_mean(ev.observables, f"temperature_{sp}", t_eq))
@@ -182,7 +188,7 @@ def run_mobility(spec: MobilitySpec, out: Path, seed: int = 1, nprocs=None, init
         est = {"evmd": [], "lammps": []}
         try:
             for r in range(spec.replicas):
-                st = equilibrated_state(cfg, _seed(seed, eta, r), spec.equilibration, initial)
+                st = equilibrated_state(cfg, _seed(seed, eta, r), spec.equilibration, initial, r)
                 total = spec.relax + spec.measure
                 ev = run_evmd(cfg, st, _seed(seed, eta, r, 1), total, spec.sample_interval)
                 est["evmd"].append(A.intruder_velocity(ev.observables, spec.relax))
@@ -250,7 +256,7 @@ def run_front(spec: FrontSpec, out: Path, seed: int = 1, nprocs=None, initial=No
         tracks = {"evmd": [], "lammps": []}
         try:
             for r in range(spec.replicas):
-                st = equilibrated_state(cfg, _seed(seed, eta, r), spec.equilibration, initial)
+                st = equilibrated_state(cfg, _seed(seed, eta, r), spec.equilibration, initial, r)
                 lx = st.box.lx
                 t_run = spec.evmd_duration_factor * lx
                 ev = run_evmd(cfg, st, _seed(seed, eta, r, 1), t_run, spec.frame_interval,

@@ -40,11 +40,12 @@ def _walls_lattice(cfg, rng) -> State:
     return State(pos, vel, radii, masses, species, box, meta={"start": "lattice-walls"})
 
 
-def start_simulation(cfg, seed: int, initial=None) -> "evmd.Simulation":
-    """An evmd Simulation at t = 0 for ``cfg`` built from evmd's start state (see module doc)."""
+def start_simulation(cfg, seed: int, initial=None, member: int = 0) -> "evmd.Simulation":
+    """An evmd Simulation at t = 0 for ``cfg`` built from evmd's start state (see module doc);
+    ``initial``/``member``: a prepared packing file and which of its states to take."""
     cfg = evmd.Config.from_dict(cfg) if isinstance(cfg, dict) else cfg
     if initial is not None:
-        cfg = cfg.replace(system={"initial": str(initial)})
+        cfg = cfg.replace(system={"initial": str(initial), "member": int(member)})
     try:
         return evmd.Simulation(cfg, seed=seed)
     except ConfigError as exc:
@@ -64,12 +65,12 @@ def start_simulation(cfg, seed: int, initial=None) -> "evmd.Simulation":
     return evmd.Simulation(cfg, seed=seed, state=state)
 
 
-def equilibrated_state(cfg, seed: int, duration: float, initial=None) -> State:
+def equilibrated_state(cfg, seed: int, duration: float, initial=None, member: int = 0) -> State:
     """evmd's start state run for ``duration`` [time] under ``cfg`` (force on the intruder
     off), returned with time reset to 0: the common start of both codes."""
     cfg = evmd.Config.from_dict(cfg) if isinstance(cfg, dict) else cfg
     quiet = cfg.replace(intruder={"force": 0.0})
-    sim = start_simulation(quiet, seed, initial)
+    sim = start_simulation(quiet, seed, initial, member)
     if duration > 0:
         sim.run(duration=duration)
     st = sim.state
