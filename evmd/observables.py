@@ -2,7 +2,8 @@
 
 Per sample, all float64: time, kinetic_energy, temperature (T = sum m v^2/(2N), all particles),
 temperature_small, temperature_big (same per species), momentum_x, momentum_z (sum m v),
-collisions (cumulative pair collisions), wall_collisions, kicks, virial (cumulative
+collisions (cumulative pair collisions) and collisions_<a>_<b> per species pair,
+wall_collisions, kicks, virial (cumulative
 sum sigma_ij |Delta p_ij| over pair collisions), min_gap (smallest (r_ij - sigma_ij)/sigma_ij),
 and with an intruder: intruder_x (unwrapped), intruder_z, intruder_vx, intruder_vz,
 force_impulse_x (cumulative impulse of the force kicks).
@@ -18,6 +19,9 @@ from .state import BIG, INTRUDER, SMALL
 BASE_FIELDS = ("time", "kinetic_energy", "temperature", "temperature_small", "temperature_big",
                "momentum_x", "momentum_z", "collisions", "wall_collisions", "kicks", "virial",
                "min_gap")
+PAIR_FIELDS = ((0, 0, "collisions_small_small"), (0, 1, "collisions_small_big"),
+               (1, 1, "collisions_big_big"), (0, 2, "collisions_small_intruder"),
+               (1, 2, "collisions_big_intruder"))
 INTRUDER_FIELDS = ("intruder_x", "intruder_z", "intruder_vx", "intruder_vz", "force_impulse_x")
 
 
@@ -41,6 +45,9 @@ def sample(sim) -> dict:
         "virial": float(a[F_VIRIAL]),
         "min_gap": sim.min_gap()[0],
     }
+    pairs = sim.w.pairs
+    for a_, b_, name in PAIR_FIELDS:
+        out[name] = float(pairs[a_, b_])
     for name, code in (("temperature_small", SMALL), ("temperature_big", BIG)):
         sel = species == code
         out[name] = float(ke_i[sel].sum() / sel.sum()) if sel.any() else float("nan")

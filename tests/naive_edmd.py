@@ -1,0 +1,117 @@
+"""A naive O(N^2) event-driven reference for damped inelastic disks, in pure numpy.
+
+Independent of the engine: it works in real time t (not the engine's rescaled time), solves
+every pair's contact condition from scratch at every step, has no cells, no calendar, no
+delayed states. Only for small N (tests).
+
+Free flight:  r(t) = r0 + v0 (1 - exp(-gamma t))/gamma,  v(t) = v0 exp(-gamma t)   (Eq. 8)
+Contact:      |dr + dv s| = sigma with s = (1 - exp(-gamma t))/gamma   ->  t = -log(1-gamma s)/gamma (Eq. 9)
+Collision:    (g.n)' = -eps (g.n)                                                  (Eq. 1)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def flight_s(t, gamma):
+    return t if gamma == 0 else (1.0 - np.exp(-gamma * t)) / gamma
+
+
+def flight_t(s, gamma):
+    if gamma == 0:
+        return s
+    if gamma * s >= 1:
+        return np.inf
+    return -np.log(1.0 - gamma * s) / gamma
+
+
+class NaiveSystem:
+    """State (positions, velocities) with radii, masses and a box; periodic or walls per axis."""
+
+    def __init__(self, pos, vel, radii, masses, lx, lz, periodic_x, periodic_z, restitution=1.0,
+                 friction=0.0, wall_restitution=1.0):
+        self.pos = np.array(pos, dtype=float)
+        self.vel = np.array(vel, dtype=float)
+        self.r = np.asarray(radii, dtype=float)
+        self.m = np.asarray(masses, dtype=float)
+        self.L = np.array([lx, lz], dtype=float)
+        self.periodic = np.array([periodic_x, periodic_z])
+        self.eps = restitution
+        self.eps_w = wall_restitution
+        self.gamma = friction
+        self.t = 0.0
+
+    def _separations(self):
+        d = self.pos[:, None, :] - self.pos[None, :, :]
+        for a in range(2):
+            if self.periodic[a]:
+                d[..., a] -= self.L[a] * np.round(d[..., a] / self.L[a])
+        return d
+
+    def next_event(self):
+        """(delay t, kind, i, j): kind "pair" or "wall" (j = axis), from the current state."""
+        n = len(self.r)
+        d = self._separations()
+        dv = self.vel[:, None, :] - self.vel[None, :, :]
+        b = np.einsum("ijk,ijk->ij", d, dv)
+        c = np.einsum("ijk,ijk->ij", d, d) - (self.r[:, None] + self.r[None, :]) ** 2
+        a = np.einsum("ijk,ijk->ij", dv, dv)
+        disc = b * b - a * c
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = np.where((b < 0) & (disc > 0), (-b - np.sqrt(np.maximum(disc, 0))) / a, np.inf)
+        s[np.triu_indices(n)] = np.inf  # each pair once (i > j)
+        s = np.where(np.isfinite(s) & (s < 0), 0.0, s)
+        k = np.argmin(s)
+        i, j = np.unravel_index(k, s.shape)
+        best = (s[i, j], "pair", int(i), int(j))
+        for axis in range(2):
+            if self.periodic[axis]:
+                continue
+            v = self.vel[:, axis]
+            x = self.pos[:, axis]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                sw = np.where(v > 0, (self.L[axis] - self.r - x) / v,
+                              np.where(v < 0, (self.r - x) / v, np.inf))
+            sw = np.maximum(sw, 0.0)
+            q = int(np.argmin(sw))
+            if sw[q] < best[0]:
+                best = (sw[q], "wall", q, axis)
+        s_ev, kind, i, j = best
+        return flight_t(s_ev, self.gamma), kind, i, j
+
+    def stream(self, dt):
+        s = flight_s(dt, self.gamma)
+        self.pos += self.vel * s
+        self.vel *= np.exp(-self.gamma * dt)
+        self.t += dt
+
+    def wrap(self):
+        for a in range(2):
+            if self.periodic[a]:
+                self.pos[:, a] %= self.L[a]
+
+    def collide(self, kind, i, j):
+        if kind == "wall":
+            self.vel[i, j] *= -self.eps_w
+            return
+        d = self.pos[i] - self.pos[j]
+        for a in range(2):
+            if self.periodic[a]:
+                d[a] -= self.L[a] * np.round(d[a] / self.L[a])
+        n = d / np.linalg.norm(d)
+        gn = np.dot(self.vel[i] - self.vel[j], n)
+        mu = self.m[i] * self.m[j] / (self.m[i] + self.m[j])
+        jn = (1 + self.eps) * mu * gn
+        self.vel[i] -= jn / self.m[i] * n
+        self.vel[j] += jn / self.m[j] * n
+
+    def step(self):
+        """Advance to the next event and apply it; returns (time, kind, i, j)."""
+        dt, kind, i, j = self.next_event()
+        if not np.isfinite(dt):
+            return None
+        self.stream(dt)
+        self.collide(kind, i, j)
+        self.wrap()
+        return self.t, kind, i, j

@@ -1,0 +1,241 @@
+"""Exact checks of the event-driven engine against closed forms and a naive reference.
+
+Tolerances: the closed forms are evaluated in double precision with formulas written
+differently from the engine's (textbook quadratic root, centre-of-mass collision rule, real time
+instead of rescaled time), so agreement is expected to a few ulps times the number of
+operations: we ask for 1e-10 absolute on O(10) positions and O(1) velocities. Any wrong event
+(missed or spurious collision, wrong time or rule) gives O(1e-2..1) differences.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from evmd import Simulation
+from evmd.config import ConfigError
+from tests.conftest import KernelStepper, make_sim, make_state
+from tests.naive_edmd import NaiveSystem, flight_s, flight_t
+
+
+def closed_form_two_body(r1, r2, v1, v2, R1, R2, m1, m2, eps, gamma, t_end):
+    """Final positions/velocities of two disks after at most one collision (textbook forms)."""
+    r1, r2, v1, v2 = (np.array(x, dtype=float) for x in (r1, r2, v1, v2))
+    sig = R1 + R2
+    dr, dv = r1 - r2, v1 - v2
+    a, b, c = dv @ dv, dr @ dv, dr @ dr - sig**2
+    disc = b * b - a * c
+    t_c = math.inf
+    if b < 0 and disc > 0:
+        s = (-b - math.sqrt(disc)) / a
+        t_c = flight_t(s, gamma)
+    if t_c > t_end:
+        s = flight_s(t_end, gamma)
+        f = math.exp(-gamma * t_end)
+        return r1 + v1 * s, r2 + v2 * s, v1 * f, v2 * f, None
+    s = flight_s(t_c, gamma)
+    f = math.exp(-gamma * t_c)
+    p1, p2 = r1 + v1 * s, r2 + v2 * s
+    w1, w2 = v1 * f, v2 * f
+    n = (p1 - p2) / np.linalg.norm(p1 - p2)
+    vcm = (m1 * w1 + m2 * w2) / (m1 + m2)
+    g = w1 - w2
+    g2 = g - (1 + eps) * (g @ n) * n
+    u1, u2 = vcm + m2 / (m1 + m2) * g2, vcm - m1 / (m1 + m2) * g2
+    dt = t_end - t_c
+    s2 = flight_s(dt, gamma)
+    f2 = math.exp(-gamma * dt)
+    return p1 + u1 * s2, p2 + u2 * s2, u1 * f2, u2 * f2, t_c
+
+
+def run_two_body(r1, r2, v1, v2, R1, R2, m1, m2, eps, gamma, t_end, L=40.0):
+    st = make_state([r1, r2], [v1, v2], [R1, R2], [m1, m2], L, L)
+    sim = make_sim(st, restitution=eps, friction=gamma,
+                   dynamics={"collapse_guard": "none"})
+    sim.run(until=t_end)
+    return sim
+
+
+CASES = [
+    # (impact parameter / sigma, eps, gamma, R2, m2)
+    (0.0, 1.0, 0.0, 1.0, 1.0),
+    (0.0, 0.5, 0.0, 1.25, 1.5625),
+    (0.6, 1.0, 0.3, 1.25, 1.5625),
+    (0.6, 0.5, 0.3, 2.0, 4.0),
+    (0.95, 0.5, 0.0, 2.0, 4.0),
+    (0.3, 1.0, 0.3, 1.0, 1.0),
+]
+
+
+@pytest.mark.parametrize("b, eps, gamma, R2, m2", CASES)
+def test_two_body_collision_matches_closed_form(b, eps, gamma, R2, m2):
+    R1, m1 = 1.0, 1.0
+    sig = R1 + R2
+    r1 = [10.0, 20.0]
+    r2 = [16.0, 20.0 + b * sig]
+    v1 = [2.0, 0.1]
+    v2 = [-1.0, 0.1]
+    t_end = 4.0
+    p1, p2, u1, u2, t_c = closed_form_two_body(r1, r2, v1, v2, R1, R2, m1, m2, eps, gamma, t_end)
+    assert t_c is not None and t_c < t_end
+    sim = run_two_body(r1, r2, v1, v2, R1, R2, m1, m2, eps, gamma, t_end)
+    assert sim.counters["collisions"] == 1
+    np.testing.assert_allclose(sim.positions, [p1, p2], atol=1e-10, rtol=0)
+    np.testing.assert_allclose(sim.velocities, [u1, u2], atol=1e-10, rtol=0)
+    # momentum conserved by the collision; only friction changes it
+    P0 = m1 * np.array(v1) + m2 * np.array(v2)
+    P = m1 * sim.velocities[0] + m2 * sim.velocities[1]
+    np.testing.assert_allclose(P, P0 * math.exp(-gamma * t_end), atol=1e-12)
+
+
+@pytest.mark.parametrize("rel, hits", [(1 - 1e-9, True), (1 + 1e-9, False)])
+def test_grazing_pairs(rel, hits):
+    """A pair whose impact parameter is within 1e-9 of sigma collides (just inside) or passes."""
+    sig = 2.25
+    r1, r2 = [10.0, 20.0], [16.0, 20.0 + rel * sig]
+    v1, v2 = [1.0, 0.0], [0.0, 0.0]
+    sim = run_two_body(r1, r2, v1, v2, 1.0, 1.25, 1.0, 1.5625, 0.7, 0.0, 8.0)
+    assert sim.counters["collisions"] == (1 if hits else 0)
+    p1, p2, u1, u2, _ = closed_form_two_body(r1, r2, v1, v2, 1.0, 1.25, 1.0, 1.5625, 0.7, 0.0, 8.0)
+    np.testing.assert_allclose(sim.positions, [p1, p2], atol=1e-8)
+
+
+def test_near_contact_approaching_collides_at_once():
+    """Gap 1e-13: the stable root gives a contact time ~1e-13, not a cancelled 0 or a miss."""
+    r1, r2 = [10.0, 20.0], [12.0 + 1e-13, 20.0]
+    sim = run_two_body(r1, r2, [1.0, 0.0], [-1.0, 0.0], 1.0, 1.0, 1.0, 1.0, 1.0, 0.0, 1.0)
+    assert sim.counters["collisions"] == 1
+    np.testing.assert_allclose(sim.velocities, [[-1.0, 0.0], [1.0, 0.0]], atol=1e-12)
+
+
+def test_overlapping_pairs():
+    """Overlapping and approaching: collide at once; overlapping and receding: nothing."""
+    st = make_state([[10.0, 20.0], [12.0 - 1e-11, 20.0]], [[1.0, 0.0], [-1.0, 0.0]],
+                    [1.0, 1.0], [1.0, 1.0], 40.0, 40.0)
+    st_rec = make_state([[10.0, 20.0], [12.0 - 1e-11, 20.0]], [[-1.0, 0.0], [1.0, 0.0]],
+                        [1.0, 1.0], [1.0, 1.0], 40.0, 40.0)
+    for state, n_coll in ((st, 1), (st_rec, 0)):
+        # validate_state accepts overlaps below 1e-10 sigma (round-off of a previous contact)
+        sim = make_sim(state)
+        sim.run(until=0.5)
+        assert sim.counters["collisions"] == n_coll
+
+
+def test_contact_out_of_reach_is_no_event():
+    """With friction a disk travels at most v0/gamma: a contact needing more never happens."""
+    gamma = 1.0
+    r1, r2 = [10.0, 20.0], [14.5, 20.0]          # gap 2.5 > reach 2 * (v0/gamma) = 2
+    v1, v2 = [1.0, 0.0], [-1.0, 0.0]
+    sim = run_two_body(r1, r2, v1, v2, 1.0, 1.0, 1.0, 1.0, 1.0, gamma, 30.0)
+    assert sim.counters["collisions"] == 0
+    s = flight_s(30.0, gamma)
+    np.testing.assert_allclose(sim.positions, [[10 + s, 20], [14.5 - s, 20]], atol=1e-12)
+
+
+def test_huge_gamma_t_stays_finite():
+    """gamma * t up to 1e3: no overflow or NaN; velocities decay to (almost) zero."""
+    st = make_state([[10.0, 20.0], [20.0, 20.0]], [[3.0, 1.0], [-2.0, 0.5]], [1.0, 1.0],
+                    [1.0, 1.0], 40.0, 40.0)
+    sim = make_sim(st, friction=10.0)
+    sim.run(until=100.0)
+    assert np.all(np.isfinite(sim.positions)) and np.all(np.isfinite(sim.velocities))
+    np.testing.assert_allclose(sim.positions, [[10.3, 20.1], [19.8, 20.05]], atol=1e-12)
+    assert np.abs(sim.velocities).max() < 1e-300 or np.abs(sim.velocities).max() == 0.0
+
+
+def _random_small_system(rng, n, boundary, intruder, eta):
+    radii = np.where(np.arange(n) < n // 2, 1.0, 1.25)
+    masses = radii**2
+    if intruder:
+        radii = np.append(radii, 2.0)
+        masses = np.append(masses, 4.0)
+    area = np.pi * np.sum(radii**2) / eta
+    lz = math.sqrt(area)
+    cfg_box = {"lx": lz, "lz": lz}
+    from evmd.state import Box, random_placement
+    box = Box(cfg_box["lx"], cfg_box["lz"], boundary)
+    fixed = {len(radii) - 1: (0.5 * box.lx, 0.5 * box.lz)} if intruder else None
+    pos = random_placement(radii, box, rng, fixed)
+    vel = rng.standard_normal((len(radii), 2)) / np.sqrt(masses)[:, None]
+    species = np.where(radii == 1.0, 0, np.where(radii == 1.25, 1, 2))
+    return make_state(pos, vel, radii, masses, box.lx, box.lz, boundary, species)
+
+
+@pytest.mark.parametrize("boundary, intruder, n, eta, eps, gamma", [
+    # friction and dissipation small enough that 1000 events happen before motion dies out
+    ("periodic", False, 20, 0.3, 0.99, 0.005),
+    ("periodic", True, 20, 0.3, 1.0, 0.0),
+    ("periodic", True, 12, 0.35, 0.99, 0.005),  # intruder window covers the whole box
+    ("walls", True, 20, 0.3, 0.99, 0.002),
+    ("periodic-x", False, 20, 0.4, 0.995, 0.0),
+])
+def test_engine_shadows_naive_reference(boundary, intruder, n, eta, eps, gamma, rng):
+    """1000 consecutive physical events of the engine, each reproduced by the naive O(N^2)
+    reference started from the engine's state after the previous event: same event (pair or
+    wall), same time, same positions and post-event velocities to 1e-9.
+
+    Why shadowing and not one free run: hard-disk dynamics is chaotic (round-off grows ~10x per
+    collision), so two correct codes diverge after a few collisions per disk; restarting the
+    reference at every event checks every prediction and collision of the engine exactly."""
+    st = _random_small_system(rng, n, boundary, intruder, eta)
+    sim = make_sim(st, restitution=eps, friction=gamma, wall_restitution=0.9 if boundary == "walls" else 1.0,
+                   dynamics={"collapse_guard": "none"})
+    stepper = KernelStepper(sim)
+    pos, vel = st.positions.copy(), st.velocities.copy()
+    t = 0.0
+    kinds = {"pair": 0, "wall": 0}
+    for _ in range(1000):
+        ref = NaiveSystem(pos, vel, st.radii, st.masses, st.box.lx, st.box.lz,
+                          st.box.periodic_x, st.box.periodic_z, eps, gamma,
+                          0.9 if boundary == "walls" else 1.0)
+        dt, kind, i, j = ref.next_event()
+        if not np.isfinite(dt):  # friction and dissipation have stopped all contacts
+            break
+        t_ev, ei, epartner, epos, evel = stepper.next_physical()
+        assert t_ev == pytest.approx(t + dt, abs=1e-9 * max(1.0, t))
+        if kind == "pair":
+            assert epartner >= 0 and {ei, epartner} == {i, j}
+        else:
+            assert epartner < 0 and ei == i
+        kinds[kind] += 1
+        ref.stream(t_ev - t)
+        ref.collide(kind, i, j)
+        ref.wrap()
+        d = epos - ref.pos
+        d -= np.array([st.box.lx, st.box.lz]) * np.round(d / [st.box.lx, st.box.lz])
+        assert np.abs(d).max() < 1e-9
+        np.testing.assert_allclose(evel, ref.vel, atol=1e-9 * max(1.0, np.abs(ref.vel).max()))
+        pos, vel, t = epos, evel, t_ev
+    assert kinds["pair"] + kinds["wall"] >= 500
+    if boundary == "walls":
+        assert kinds["wall"] > 10
+
+
+def test_bad_input_names_parameter():
+    base = {"system": {"n": 100, "packing_fraction": 0.3}}
+    for section, key, value, allowed in [
+        ("dynamics", "restitution", 1.5, "0 < restitution <= 1"),
+        ("dynamics", "restitution", 0.0, "0 < restitution <= 1"),
+        ("dynamics", "restitution", float("nan"), "0 < restitution <= 1"),
+        ("dynamics", "friction", -1.0, ">= 0"),
+        ("dynamics", "friction", float("inf"), ">= 0"),
+        ("dynamics", "friction", float("nan"), ">= 0"),
+        ("system", "packing_fraction", 0.95, "0.9069"),
+        ("system", "packing_fraction", -0.1, "0.9069"),
+        ("system", "boundary", "torus", "periodic"),
+    ]:
+        cfg = {**base, section: {**base.get(section, {}), key: value}}
+        with pytest.raises(ConfigError) as err:
+            Simulation(cfg)
+        msg = str(err.value)
+        assert f"{section}.{key}" in msg and allowed in msg, msg
+
+
+def test_too_few_cells_is_an_error():
+    with pytest.raises(ConfigError, match="at least 3"):
+        Simulation({"system": {"n": 4, "packing_fraction": 0.3}})
+
+
+def test_unreachable_packing_fraction_is_an_error():
+    with pytest.raises(ConfigError, match="packing_fraction"):
+        Simulation({"system": {"n": 100, "packing_fraction": 0.88}})
