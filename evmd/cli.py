@@ -31,8 +31,22 @@ def _fail(exc) -> None:
     raise typer.Exit(2)
 
 
+EXAMPLES = Path(__file__).parent / "examples"
+MAIN_JOB = "intruder"
+
+
+def _example(name: str) -> Path:
+    path = EXAMPLES / f"{name}.toml"
+    if not path.exists():
+        names = ", ".join(sorted(p.stem for p in EXAMPLES.glob("*.toml")))
+        raise ConfigError(f"--example {name!r} unknown; available: {names}")
+    return path
+
+
 @app.command()
-def run(config: Optional[Path] = typer.Argument(None, help="TOML config; omitted: built-in defaults"),
+def run(config: Optional[Path] = typer.Argument(
+            None, help="TOML config; omitted: the built-in main job (examples/intruder.toml)"),
+        example: Optional[str] = typer.Option(None, help="run a built-in example config by name"),
         out: Path = typer.Option(Path("evmd-run"), "--out", "-o", help="output directory"),
         seed: Optional[int] = typer.Option(None, help="root seed (default: run.seed)"),
         overwrite: bool = typer.Option(False, help="replace a run already in --out"),
@@ -40,7 +54,11 @@ def run(config: Optional[Path] = typer.Argument(None, help="TOML config; omitted
         summary: bool = typer.Option(True, help="print the summary table at the end")):
     """Run a simulation and write OUT/run.h5."""
     try:
-        cfg = load_config(config) if config is not None else Config()
+        if config is None:
+            config = _example(example or MAIN_JOB)
+            if not quiet:
+                typer.echo(f"evmd: running the built-in config {config}", err=True)
+        cfg = load_config(config)
         path = run_config(cfg, out, seed=seed, overwrite=overwrite, quiet=quiet)
         if summary:
             typer.echo(format_table(summarize(RunData(path))))
@@ -70,6 +88,56 @@ def config_cmd(config: Optional[Path] = typer.Argument(None, help="TOML config t
     except USER_ERRORS as exc:
         _fail(exc)
     typer.echo(json.dumps(cfg.to_dict(), indent=2))
+
+
+def _parse_grid(items):
+    grid = {}
+    for item in items:
+        if "=" not in item or "." not in item.split("=", 1)[0]:
+            raise ConfigError(f"--grid {item!r}: expected section.key=v1,v2,...")
+        key, values = item.split("=", 1)
+        grid[key] = [json.loads(v) if v.strip()[:1] in "-0123456789.[{tfn\"" else v
+                     for v in values.split(",")]
+    return grid
+
+
+@app.command("sweep")
+def sweep_cmd(config: Optional[Path] = typer.Argument(None, help="base TOML config"),
+              grid: list[str] = typer.Option([], "--grid", "-g",
+                                             help="section.key=v1,v2,... (repeatable)"),
+              members: int = typer.Option(4, help="ensemble members per grid point"),
+              root_seed: int = typer.Option(0, help="root seed of the ensemble"),
+              observable: list[str] = typer.Option(["temperature_mean"], "--observable",
+                                                   help="summary key to tabulate (repeatable)"),
+              workers: int = typer.Option(1, help="local worker processes"),
+              out: Optional[Path] = typer.Option(None, help="write all member summaries (JSON)")):
+    """Ensemble over a parameter grid; prints a markdown table of ensemble means +- sem."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    from .ensemble import sweep, table
+    try:
+        base = load_config(config).to_dict() if config is not None else Config().to_dict()
+        g = _parse_grid(grid)
+        if members < 1:
+            raise ConfigError(f"--members = {members} must be >= 1")
+        if workers > 1:
+            with ProcessPoolExecutor(workers) as ex:
+                recs = sweep(base, g, members, root_seed, map_fn=ex.map)
+        else:
+            recs = sweep(base, g, members, root_seed)
+    except USER_ERRORS as exc:
+        _fail(exc)
+    if out is not None:
+        out.write_text(json.dumps(recs, indent=1))
+    keys = list(g)
+    for obs in observable:
+        rows = table(recs, keys, obs)
+        typer.echo("| " + " | ".join(keys + [obs, "members"]) + " |")
+        typer.echo("|" + "---|" * (len(keys) + 2))
+        for r in rows:
+            val = f"{r[obs]:.5g} +- {r[obs + '_sem']:.2g}"
+            typer.echo("| " + " | ".join([str(r[k]) for k in keys] + [val, str(r["members"])]) + " |")
+        typer.echo("")
 
 
 def main(argv=None):

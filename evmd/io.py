@@ -51,6 +51,7 @@ class RunWriter:
         a["version"] = __version__
         a["config"] = sim.config.to_json()
         a["seed"] = sim.seed
+        a["spawn_key"] = json.dumps(list(sim.spawn_key))
         a["derived"] = _json(sim.derived.to_dict())
         a["created"] = datetime.datetime.now(datetime.timezone.utc).isoformat()
         a["complete"] = False

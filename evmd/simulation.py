@@ -138,20 +138,22 @@ class Simulation:
     ----------
     config : Config | dict | path
         The run configuration (see evmd.config); dicts and TOML files are validated.
-    seed : int, optional
-        Root seed; defaults to ``config.run.seed``.
+    seed : int or numpy.random.SeedSequence, optional
+        Root seed; defaults to ``config.run.seed``. Ensemble members use children of one
+        SeedSequence (``SeedSequence(root).spawn(K)[k]``); its entropy and spawn key are kept
+        as provenance (``seed``, ``spawn_key``).
     state : State, optional
         Start state; default: built from the config (random placement, Maxwellian velocities
         at ``driving.temperature``).
     """
 
-    def __init__(self, config=None, seed: int | None = None, state: State | None = None):
+    def __init__(self, config=None, seed=None, state: State | None = None):
         self.config = as_config(config)
         cfg = self.config
-        self.seed = int(cfg.run.seed if seed is None else seed)
-        if self.seed < 0:
-            raise ConfigError(f"seed = {self.seed} is not allowed; allowed: an integer >= 0")
-        init_seq, loop_seq = np.random.SeedSequence(self.seed).spawn(2)
+        seq = seed_sequence(cfg.run.seed if seed is None else seed)
+        self.seed = int(seq.entropy)
+        self.spawn_key = tuple(int(k) for k in seq.spawn_key)
+        init_seq, loop_seq = seq.spawn(2)
         if state is None:
             from .packing import start_state  # dense states come from the packing module
             state = start_state(cfg, np.random.default_rng(init_seq))
@@ -387,6 +389,15 @@ def _t_of_s(s, gamma):
     if gamma == 0:
         return s
     return -math.log1p(-gamma * s) / gamma if gamma * s < 1 else math.inf
+
+
+def seed_sequence(seed) -> np.random.SeedSequence:
+    """SeedSequence from an int >= 0 or a SeedSequence (ensemble member)."""
+    if isinstance(seed, np.random.SeedSequence):
+        return seed
+    if isinstance(seed, (bool, float)) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ConfigError(f"seed = {seed!r} is not allowed; allowed: an integer >= 0")
+    return np.random.SeedSequence(int(seed))
 
 
 def validate_state(state: State):

@@ -10,7 +10,8 @@ Averages use the samples with time >= run.equilibration (the stationary part). M
 * intruder_velocity_mean: displacement of the intruder over the window divided by its
   duration (the exact time average of v_x), sem from blocking the per-interval mean velocities;
   mobility = velocity / F;
-* energy_relative_drift: max |E(t) - E(0)|/E(0) (meaningful for eps = 1, gamma = 0, no kicks).
+* energy_relative_drift: max |E(t) - E(0)|/E(0); only for conservative runs (eps = 1,
+  gamma = 0, no kicks, no force, elastic walls), else null.
 """
 
 from __future__ import annotations
@@ -63,7 +64,12 @@ def summarize(run) -> dict:
             out["compressibility_factor"] = None
             out["compressibility_factor_sem"] = None
     e = obs["kinetic_energy"]
-    out["energy_relative_drift"] = float(np.max(np.abs(e - e[0])) / e[0]) if len(e) else None
+    conservative = (cfg.dynamics.restitution == 1.0 and cfg.dynamics.friction == 0.0
+                    and der.get("kick_kind") == "none"
+                    and (cfg.system.boundary == "periodic" or cfg.dynamics.wall_restitution == 1.0)
+                    and not (cfg.intruder.enabled and cfg.intruder.force != 0.0))
+    out["energy_relative_drift"] = (float(np.max(np.abs(e - e[0])) / e[0])
+                                    if conservative and len(e) else None)
     out["min_gap"] = float(np.min(obs["min_gap"])) if len(obs["min_gap"]) else None
     if "intruder_x" in obs and sel.sum() >= 2:
         v = rate_estimate(obs["intruder_x"][sel], ts)

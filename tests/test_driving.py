@@ -164,20 +164,25 @@ def test_fluid_slows_the_intruder():
     assert v.mean + 5 * v.sem < 0.8 * free
 
 
-def test_driven_temperature_tends_to_target_when_dilute():
-    """Eq. 7 fixes p_dr so that T = 1 if the collision rate is Enskog's; at eta -> 0 collisions
-    matter less and Enskog is exact, so the stationary T tends to 1 (here eta = 0.05,
-    eps = 0.7, gamma = 1): within 4 blocking standard errors of a long time average."""
-    cfg = {"system": {"n": 2000, "packing_fraction": 0.05},
-           "dynamics": {"restitution": 0.7, "friction": 1.0}, "run": {"seed": 9}}
+def test_driven_temperature_meets_eq_7_when_dilute():
+    """Eq. 7 fixes p_dr so that dT/dt = 0 at T = 1 if collisions dissipate at the Enskog rate
+    with a Maxwellian. With small frequent kicks (f_dr = 20 >> omega_E = 0.096) the velocity
+    distribution stays close to Maxwellian and at eta = 0.05 Enskog is accurate, so T = 1
+    (the residual (1-eps^2)(omega_E - omega) T/(4 gamma) is ~1e-4): |T - 1| < 4 sem with
+    sem < 0.3%. (With the paper's f_dr = omega_E << gamma the kicks are rare and large and T
+    approaches 1 only as ~sqrt(eta): 0.977 at eta = 0.05, 0.991 at 0.005, 1.002 at 0.001; see
+    docs/driving.md.)"""
+    cfg = {"system": {"n": 4000, "packing_fraction": 0.05},
+           "dynamics": {"restitution": 0.7, "friction": 1.0},
+           "driving": {"frequency": 20.0}, "run": {"seed": 9}}
     sim = Simulation(cfg)
-    sim.run(until=5.0)
-    rec = sim.add_operation(ObservableRecorder(0.2))
-    sim.run(until=105.0)
+    sim.run(until=3.0)
+    rec = sim.add_operation(ObservableRecorder(0.5))
+    sim.run(until=103.0)
     from evmd.analysis import mean_sem
     est = mean_sem(rec.arrays()["temperature"])
+    assert est.sem < 0.003
     assert abs(est.mean - 1.0) < 4 * est.sem, (est.mean, est.sem)
-    assert est.sem < 0.01
 
 
 @pytest.mark.parametrize("kind, friction", [("single", 1.0), ("pair", 0.0)])
@@ -192,3 +197,39 @@ def test_kick_convention_rates(kind, friction):
     d = sim.derived
     expected = sim.n * d.kick_frequency * 10.0 * (1.0 if kind == "single" else 0.5)
     assert abs(sim.counters["kicks"] - expected) < 4 * math.sqrt(expected)
+
+
+def _intruder_velocity(kick_interval_omega, members, duration):
+    """Ensemble estimate of the stationary intruder velocity at eta = 0.5, gamma = 1,
+    eps = 0.9, F = 5 with force kicks every kick_interval_omega / omega_E."""
+    from evmd.analysis import ensemble_mean
+    from evmd.ensemble import run_member
+    omega = theory.enskog_frequency(0.5, [1.0, 1.25], [1.0, 1.5625], [0.5, 0.5])
+    cfg = {"system": {"n": 1000, "packing_fraction": 0.5, "boundary": "periodic-x",
+                      "aspect_ratio": 0.5},
+           "dynamics": {"restitution": 0.9, "friction": 1.0},
+           "intruder": {"enabled": True, "force": 5.0,
+                        "kick_interval": kick_interval_omega / omega},
+           "run": {"duration": duration, "equilibration": 5.0, "sample_interval": 0.5}}
+    return ensemble_mean([run_member(cfg, 11, k)["intruder_velocity_mean"]
+                          for k in range(members)])
+
+
+def _assert_kick_interval_converged(members, duration):
+    coarse = _intruder_velocity(1e-3, members, duration)
+    fine = _intruder_velocity(1e-4, members, duration)
+    err = math.hypot(coarse.sem, fine.sem)
+    assert fine.mean > 5 * fine.sem  # the intruder moves: a signal to compare
+    assert abs(coarse.mean - fine.mean) < 4 * err, (coarse, fine)
+
+
+def test_kick_interval_convergence_quick():
+    """Stationary intruder velocity is the same for Delta t = 1e-3/omega_E and 1e-4/omega_E
+    (Eq. 3's 1e-4 is converged): within 4 combined standard errors (~4% here)."""
+    _assert_kick_interval_converged(members=8, duration=60.0)
+
+
+@pytest.mark.validation
+def test_kick_interval_convergence_precise():
+    """The same at ~0.5% precision (32 members x 400 time units each)."""
+    _assert_kick_interval_converged(members=32, duration=400.0)

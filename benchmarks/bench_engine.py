@@ -1,0 +1,116 @@
+"""Engine benchmark: events/s and collisions/s of the event loop (one core).
+
+    python benchmarks/bench_engine.py            # full table (N up to 200000; ~10 min)
+    python benchmarks/bench_engine.py --quick    # N = 2000, 20000 only
+    python benchmarks/bench_engine.py --compile  # cold compile and cached load times
+
+Each case: build the state, run a warm-up, then time ``--events`` events inside the kernel
+(Simulation.wall_seconds: time spent in the event loop, compilation and Python excluded).
+Reported: events/s, collisions/s, ns per collision, the share of each event kind, memory per
+particle (all kernel arrays), and the cost per collision relative to N = 2000 (flat = O(log N)
+calendar and O(1) neighbour work per event). Results depend on the machine and its load: the
+header prints the load average; compare runs made under the same conditions.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+from evmd import Simulation
+
+
+def case_config(n, eta, eps, gamma, intruder_force=None, boundary="periodic"):
+    cfg = {"system": {"n": n, "packing_fraction": eta, "boundary": boundary},
+           "dynamics": {"restitution": eps, "friction": gamma},
+           "driving": {"kind": "auto"}, "run": {"seed": 1}}
+    if intruder_force is not None:
+        cfg["intruder"] = {"enabled": True, "force": intruder_force}
+        cfg["system"]["aspect_ratio"] = 0.5
+    return cfg
+
+
+def measure(cfg, events):
+    sim = Simulation(cfg)
+    rate = sim.derived.expected_event_rate
+    sim.run(duration=0.2 * events / rate)  # warm-up: forget the start state
+    w0, c0 = sim.wall_seconds, sim.counters
+    sim.run(duration=events / rate)
+    c = sim.counters
+    dt = sim.wall_seconds - w0
+    d = {k: c[k] - c0[k] for k in c if isinstance(c[k], int)}
+    mem = sum(a.nbytes for a in sim.w) / sim.n
+    return sim, dt, d, mem
+
+
+def fmt_row(cols, widths):
+    return "  ".join(str(c).rjust(w) for c, w in zip(cols, widths))
+
+
+def compile_times():
+    """Cold compile (empty cache dir) and cached load, each in a fresh interpreter."""
+    code = ("import time; t=time.perf_counter(); import evmd; "
+            "s=evmd.Simulation({'system': {'n': 200, 'packing_fraction': 0.3}, "
+            "'dynamics': {'restitution': 0.9, 'friction': 1.0}, "
+            "'intruder': {'enabled': True, 'force': 1.0}}); s.run(duration=0.1); "
+            "print(time.perf_counter()-t)")
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        env = dict(os.environ, NUMBA_CACHE_DIR=tmp)
+        for label in ("cold (compile)", "cached"):
+            r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                               text=True, check=True)
+            out[label] = float(r.stdout.strip().splitlines()[-1])
+    return out
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="N = 2000 and 20000 only")
+    ap.add_argument("--events", type=float, default=4e6, help="timed events per case")
+    ap.add_argument("--compile", action="store_true", help="measure compile time only")
+    args = ap.parse_args()
+    load = os.getloadavg()
+    print(f"# evmd engine benchmark, {time.strftime('%Y-%m-%d %H:%M')}, "
+          f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}, python {sys.version.split()[0]}")
+    if args.compile:
+        for k, v in compile_times().items():
+            print(f"start-up to first run, {k}: {v:.1f} s")
+        return
+    ns = [2000, 20000] if args.quick else [2000, 20000, 200000]
+    cases = []
+    for eta in (0.5, 0.7):
+        for eps, gamma, label in ((1.0, 0.0, "elastic"), (0.9, 1.0, "eps0.9 g1 kicks")):
+            for n in ns:
+                cases.append((label, n, eta, case_config(n, eta, eps, gamma)))
+    for n in ns[:2]:
+        cases.append(("driven+intruder F=10", n, 0.7,
+                      case_config(n, 0.7, 0.9, 1.0, intruder_force=10.0, boundary="periodic-x")))
+    widths = [22, 7, 5, 9, 9, 8, 6, 6, 6, 6, 6, 6, 7, 8]
+    print(fmt_row(["case", "N", "eta", "events/s", "coll/s", "ns/coll", "coll%", "cross%",
+                   "stale%", "kick%", "force%", "wall%", "B/part", "vs N=2k"], widths))
+    base = {}
+    for label, n, eta, cfg in cases:
+        sim, dt, d, mem = measure(cfg, args.events)
+        ev = d["events"]
+        share = {k: 100.0 * d[k] / ev for k in ("collisions", "cell_crossings", "stale_events",
+                                                "kicks", "force_kicks", "wall_collisions")}
+        ns_coll = 1e9 * dt / max(d["collisions"], 1)
+        key = (label, eta)
+        base.setdefault(key, ns_coll)
+        print(fmt_row([label, n, eta, f"{ev / dt:.3g}", f"{d['collisions'] / dt:.3g}",
+                       f"{ns_coll:.0f}", f"{share['collisions']:.0f}",
+                       f"{share['cell_crossings']:.0f}", f"{share['stale_events']:.0f}",
+                       f"{share['kicks']:.0f}", f"{share['force_kicks']:.0f}",
+                       f"{share['wall_collisions']:.0f}", f"{mem:.0f}",
+                       f"{ns_coll / base[key]:.2f}"], widths), flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,96 @@
+"""Ensembles and parameter sweeps: many independent runs, each a pure function of
+(config, seed), reduced to summaries with ensemble error bars.
+
+    from evmd.ensemble import sweep, table
+    recs = sweep(base, {"system.packing_fraction": [0.3, 0.6],
+                        "dynamics.restitution": [0.7, 0.9]}, members=8, root_seed=1)
+    print(table(recs, ["system.packing_fraction", "dynamics.restitution"], "temperature_mean"))
+
+``map_fn`` decides where members run: the builtin ``map`` (serial), a
+``concurrent.futures`` executor's ``map``, or a ``dask.distributed.Client.map`` followed by
+``client.gather`` -- ``run_member`` only takes plain dicts and ints and returns a plain dict,
+so it ships to any worker.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import __version__
+from .analysis import ensemble_mean
+from .config import Config, as_config
+from .observables import ObservableRecorder
+from .simulation import Simulation
+from .summary import summarize
+
+
+@dataclass
+class _InMemoryRun:
+    observables: dict
+    config: Config
+    counters: dict
+    wall_seconds: float
+    derived: dict
+
+
+def member_seed(root_seed: int, member: int) -> np.random.SeedSequence:
+    """The SeedSequence of ensemble member k: child k of SeedSequence(root_seed)."""
+    return np.random.SeedSequence(int(root_seed), spawn_key=(int(member),))
+
+
+def run_member(config: dict, root_seed: int, member: int) -> dict:
+    """Run one ensemble member in memory; return its summary plus provenance."""
+    cfg = as_config(config)
+    sim = Simulation(cfg, seed=member_seed(root_seed, member))
+    rec = sim.add_operation(ObservableRecorder(cfg.run.sample_interval))
+    sim.run(until=sim.time + cfg.run.equilibration + cfg.run.duration)
+    out = summarize(_InMemoryRun(rec.arrays(), cfg, sim.counters, sim.wall_seconds,
+                                 sim.derived.to_dict()))
+    out.update(root_seed=int(root_seed), member=int(member), evmd_version=__version__,
+               config=cfg.to_dict())
+    return out
+
+
+def _set(d: dict, dotted: str, value):
+    sec, key = dotted.split(".")
+    d.setdefault(sec, {})[key] = value
+
+
+def grid_configs(base: dict, grid: dict) -> list[dict]:
+    """All combinations of the grid ("section.key": [values]) applied to base."""
+    keys = list(grid)
+    out = []
+    for values in itertools.product(*(grid[k] for k in keys)):
+        cfg = Config.from_dict(base).to_dict()
+        for k, v in zip(keys, values):
+            _set(cfg, k, v)
+        out.append(Config.from_dict(cfg).to_dict())  # validate every point up front
+    return out
+
+
+def sweep(base: dict, grid: dict, members: int, root_seed: int = 0, map_fn=map) -> list[dict]:
+    """Run ``members`` members at every grid point; returns the member summaries.
+    Member k of every grid point uses the same child seed (common random numbers)."""
+    jobs = [(cfg, root_seed, k) for cfg in grid_configs(base, grid) for k in range(members)]
+    return list(map_fn(run_member, *zip(*jobs)))
+
+
+def _get(rec: dict, dotted: str):
+    sec, key = dotted.split(".")
+    return rec["config"][sec][key]
+
+
+def table(records: list[dict], keys: list[str], observable: str) -> list[dict]:
+    """Ensemble mean and sem of ``observable`` per combination of ``keys``."""
+    groups: dict = {}
+    for r in records:
+        groups.setdefault(tuple(_get(r, k) for k in keys), []).append(r[observable])
+    rows = []
+    for combo, values in sorted(groups.items()):
+        e = ensemble_mean(values)
+        rows.append({**dict(zip(keys, combo)), observable: e.mean, f"{observable}_sem": e.sem,
+                     "members": e.n_blocks})
+    return rows
