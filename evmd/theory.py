@@ -117,6 +117,11 @@ def driving_amplitude(temperature, friction, restitution, omega_e, m_eff, freque
     return float(np.sqrt(p2))
 
 
+def driving_velocity(p_dr, m_eff):
+    """v_dr = p_dr/m_eff, the velocity scale of the paper's Fig. 5 [R_s/time]."""
+    return p_dr / m_eff
+
+
 def haff_temperature(t, t0, restitution, omega_e0):
     """Free cooling without friction: T0/(1 + (1-eps^2) omega_E(T0) t/4)^2."""
     t = np.asarray(t, dtype=float)
