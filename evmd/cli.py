@@ -72,6 +72,32 @@ def config_cmd(config: Optional[Path] = typer.Argument(None, help="TOML config t
     typer.echo(json.dumps(cfg.to_dict(), indent=2))
 
 
+@app.command("prepare")
+def prepare_cmd(config: Path = typer.Argument(..., help="TOML config of the runs to prepare"),
+                members: int = typer.Option(1, "--members", "-k", help="ensemble size K"),
+                out: Path = typer.Option(Path("evmd-prepared"), "--out", "-o",
+                                         help="output directory (gets prepared.h5)"),
+                seed: Optional[int] = typer.Option(None, help="root seed (default: run.seed)"),
+                overwrite: bool = typer.Option(False, help="replace an ensemble in --out"),
+                quiet: bool = typer.Option(False, "--quiet", "-q", help="no per-member lines")):
+    """Compress and equilibrate K start states into OUT/prepared.h5 ([packing] settings)."""
+    from .prepare import PreparedExistsError, prepare
+
+    def report(k, info):
+        c = info["compression"]
+        if not quiet:
+            typer.echo(f"member {k}: packing fraction {c['packing_fraction']:.12g}, "
+                       f"{c['collisions']} collisions, compression {c['wall_seconds']:.1f} s, "
+                       f"equilibration {info['equilibration']['wall_seconds']:.1f} s", err=True)
+
+    try:
+        path = prepare(load_config(config), out, members=members, root_seed=seed,
+                       overwrite=overwrite, progress=report)
+    except USER_ERRORS + (PreparedExistsError,) as exc:
+        _fail(exc)
+    typer.echo(str(path))
+
+
 def main(argv=None):
     """Console-script entry point."""
     try:

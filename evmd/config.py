@@ -29,6 +29,8 @@ DRIVING_KINDS = ("auto", "single", "pair", "none")
 COLLAPSE_GUARDS = ("tc", "velocity", "both", "none")
 CONTACT_MODELS = ("jenkins-mancini", "luding")
 INTRUDER_POSITIONS = ("center", "left")
+PACKING_PROTOCOLS = ("lubachevsky-stillinger",)
+EQUILIBRATION_DYNAMICS = ("elastic", "run")
 
 
 @dataclass
@@ -143,6 +145,32 @@ class Output:
     """[s] wall time between checkpoints"""
 
 
+@dataclass
+class Packing:
+    """[packing] dense start states by compression (evmd.packing, `evmd prepare`)."""
+
+    protocol: str = "lubachevsky-stillinger"
+    """compression protocol: "lubachevsky-stillinger" (event-driven growth of all radii)"""
+    growth_rate: float = 0.02
+    """[1/time] d lambda/dt, the rate at which every radius R_i lambda grows towards its final
+    value (lambda -> 1), in units where the compression runs at T = 1 and m_s = 1"""
+    start_fraction: float = 0.35
+    """packing fraction of the random placement the growth starts from, in (0, 0.45]"""
+    rescale_tolerance: float = 0.2
+    """velocities are rescaled to T = 1 whenever the kinetic energy has grown by this
+    fraction, in (0, 10]"""
+    max_pressure: float = 1e4
+    """reduced pressure Z = PA/(NT) at which the growth counts as jammed (stops with an
+    error naming the reachable packing fraction), > 2"""
+    max_events: int = 0
+    """event budget of one compression; 0: 20000 per disk"""
+    equilibration: float = 2.0
+    """[time] run after the compression under the production engine; 0: none"""
+    equilibration_dynamics: str = "elastic"
+    """"elastic" (eps = 1, no friction, no driving) | "run" (the configured dynamics and
+    driving; the intruder force is off in both)"""
+
+
 SECTIONS = {
     "system": System,
     "dynamics": Dynamics,
@@ -150,6 +178,7 @@ SECTIONS = {
     "intruder": Intruder,
     "run": Run,
     "output": Output,
+    "packing": Packing,
 }
 
 
@@ -163,6 +192,7 @@ class Config:
     intruder: Intruder = field(default_factory=Intruder)
     run: Run = field(default_factory=Run)
     output: Output = field(default_factory=Output)
+    packing: Packing = field(default_factory=Packing)
 
     @classmethod
     def from_dict(cls, data: dict | None = None) -> "Config":
@@ -332,3 +362,24 @@ def validate(cfg: Config) -> None:
     for key in ("trajectory_interval", "checkpoint_interval", "checkpoint_wall_seconds"):
         v = getattr(o, key)
         _check(f"output.{key}", v, _finite(v) and v >= 0, "a finite number >= 0")
+    _validate_packing(cfg.packing)
+
+
+def _validate_packing(p: Packing) -> None:
+    _check("packing.protocol", p.protocol, p.protocol in PACKING_PROTOCOLS,
+           " | ".join(PACKING_PROTOCOLS))
+    _check("packing.growth_rate", p.growth_rate,
+           _finite(p.growth_rate) and 0.0 < p.growth_rate <= 10.0, "0 < growth_rate <= 10 [1/time]")
+    _check("packing.start_fraction", p.start_fraction,
+           _finite(p.start_fraction) and 0.0 < p.start_fraction <= 0.45,
+           "0 < start_fraction <= 0.45 (random placement)")
+    _check("packing.rescale_tolerance", p.rescale_tolerance,
+           _finite(p.rescale_tolerance) and 0.0 < p.rescale_tolerance <= 10.0,
+           "0 < rescale_tolerance <= 10")
+    _check("packing.max_pressure", p.max_pressure,
+           _finite(p.max_pressure) and p.max_pressure > 2.0, "a finite number > 2")
+    _check("packing.max_events", p.max_events, p.max_events >= 0, "an integer >= 0 (0: automatic)")
+    _check("packing.equilibration", p.equilibration,
+           _finite(p.equilibration) and p.equilibration >= 0, "a finite number >= 0 [time]")
+    _check("packing.equilibration_dynamics", p.equilibration_dynamics,
+           p.equilibration_dynamics in EQUILIBRATION_DYNAMICS, " | ".join(EQUILIBRATION_DYNAMICS))

@@ -9,7 +9,7 @@ cells (``winx``, ``winz`` cells either side). Crossing times come from dynamics.
 import numpy as np
 
 from .dynamics import boundary_crossing_ds
-from .layout import CELL, LARGE, NXT, PRV, X, Z
+from .layout import CELL, IMAGE_X, IMAGE_Z, LARGE, NXT, PRV, X, Z
 from ._jit import kernel
 
 INF = np.inf
@@ -124,3 +124,43 @@ def crossing_ds(x, z, ux, uz, c, prm):
             best = ds
             d = 3 if uz > 0.0 else 2
     return best, d
+
+
+@kernel(inline=True)
+def move_to_neighbour(pf, pi, head, prm, i, d):
+    """Move particle i (streamed to its crossing) into the neighbouring cell in direction d
+    (0:-x 1:+x 2:-z 3:+z), wrapping position and image counter across a periodic edge.
+    Large particles only update their cell index (they are not in the lists)."""
+    c = pi[i, CELL]
+    cx = c % prm.ncx
+    cz = c // prm.ncx
+    if d == 0:
+        cx -= 1
+        if cx < 0:
+            cx += prm.ncx
+            pf[i, X] += prm.lx
+            pi[i, IMAGE_X] -= 1
+    elif d == 1:
+        cx += 1
+        if cx == prm.ncx:
+            cx = 0
+            pf[i, X] -= prm.lx
+            pi[i, IMAGE_X] += 1
+    elif d == 2:
+        cz -= 1
+        if cz < 0:
+            cz += prm.ncz
+            pf[i, Z] += prm.lz
+            pi[i, IMAGE_Z] -= 1
+    else:
+        cz += 1
+        if cz == prm.ncz:
+            cz = 0
+            pf[i, Z] -= prm.lz
+            pi[i, IMAGE_Z] += 1
+    nc = cx + prm.ncx * cz
+    if pi[i, LARGE]:
+        pi[i, CELL] = nc
+    else:
+        remove(pi, head, i)
+        insert(pi, head, i, nc)

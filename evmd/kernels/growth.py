@@ -1,0 +1,370 @@
+"""Lubachevsky-Stillinger growth: hard disks whose radii grow linearly in time (own dynamics).
+
+Every radius is R_i(t) = R_i^f lambda(t), lambda(t) = lam0 + rate t, with R_i^f the final radius
+(pf[:, RADIUS]), lam0 the scale at the start of the current epoch and rate = d lambda/dt
+[1/time]. Disks fly ballistically (no friction), so the contact condition of a pair is
+
+    |dr + du t| = sigma_ij (lam0 + rate t),   sigma_ij = R_i^f + R_j^f,
+
+a quadratic a t^2 + 2 b' t + c = 0 with a = du^2 - (sigma rate)^2, b' = dr.du - sigma lam0 sigma
+rate, c = dr^2 - (sigma lam0)^2 (``growth_contact_dt``). Unlike the ballistic one it has a root
+for every pair whose surfaces grow faster than they recede. Walls are met at x = R_i(t) and
+x = L - R_i(t).
+
+Collisions are elastic relative to the moving contact surface, whose normal speed is
+sigma_ij rate: (g.n - sigma rate)' = -(g.n - sigma rate). So each collision adds the growth speed
+twice and the disks separate (Lubachevsky & Stillinger, J. Stat. Phys. 60, 561 (1990)); the
+kinetic energy grows and the Python driver rescales velocities at intervals.
+
+Particles with INV_MASS = 0 are pinned (infinite mass, zero velocity): the intruder grows in
+place. The event loop reuses calendar.py (one event per particle), cells.py (lists sized for the
+final radii, so lambda <= 1 keeps them valid) and boundaries.py; it runs in real time t since
+the epoch start (clocks SCLOCK), with lazy invalidation by COUNT as in engine.py.
+"""
+
+import math
+from collections import namedtuple
+
+import numpy as np
+
+from . import calendar
+from .boundaries import minimum_image
+from .cells import build as build_cells
+from .cells import cell_range, crossing_ds, move_to_neighbour, new_strip, wrap
+from .dynamics import position_at, stream
+from .layout import (
+    C_COLLISIONS, C_CROSSINGS, C_EVENTS, C_STALE, C_WALL, CELL, COLL_S, COUNT, CROSS_DIR,
+    CROSS_S, INV_MASS, LARGE, MASS, NO_PARTNER, NXT, PARTNER, PCOUNT, RADIUS, SCLOCK, ST_BUDGET,
+    ST_DONE, ST_NAN, UX, UZ, WALL_XHI, WALL_XLO, WALL_ZHI, WALL_ZLO, X, Z,
+)
+from ._jit import kernel
+
+INF = np.inf
+
+GrowthParams = namedtuple(
+    "GrowthParams",
+    [
+        "lx", "lz",                  # box lengths [R_s] (the final box)
+        "periodic_x", "periodic_z",  # bool
+        "ncx", "ncz", "wx", "wz",    # cell grid for the final radii
+        "winx", "winz",              # cells a large particle scans either side
+        "lam0",                      # radius scale lambda at t = 0 of this epoch
+        "rate",                      # d lambda / dt [1/time], > 0
+    ],
+)
+
+# accum slots used by the growth loop
+G_KINETIC = 0   # running kinetic energy [m_s R_s^2/time^2] (set by the driver at each epoch)
+G_VIRIAL = 1    # sum over pair collisions of sigma_ij(t) |Delta p_ij| [m_s R_s^2/time]
+
+ST_HOT = 4      # kinetic energy exceeded the limit: rescale velocities and call again
+
+# Extra separation speed per collision, relative to the growth speed: keeps a pair that meets
+# at g.n == sigma rate to round-off from colliding again at the same instant.
+_SEPARATION_BIAS = 1e-12
+
+
+# ----------------------------------------------------------------------------- primitives
+@kernel(inline=True)
+def growth_contact_dt(dx, dz, dux, duz, s0, sd):
+    """Time until |dr + du t| = s0 + sd t (first root), or inf.
+
+    dr = r_i - r_j, du = u_i - u_j at the same time; s0 the current contact distance, sd > 0
+    its growth speed. Overlapping pairs (round-off) collide at once if their surfaces approach
+    (g.n < sd) and never otherwise (then du^2 >= sd^2, the quadratic is convex and the gap
+    opens for good). Roots are taken in the cancellation-free form for each sign of b'.
+    """
+    b = dx * dux + dz * duz
+    r2 = dx * dx + dz * dz
+    c = r2 - s0 * s0
+    if c <= 0.0:
+        if b < sd * math.sqrt(r2):
+            return 0.0
+        return INF
+    bp = b - s0 * sd
+    a = dux * dux + duz * duz - sd * sd
+    if a >= 0.0 and bp >= 0.0:
+        return INF
+    disc = bp * bp - a * c
+    if disc < 0.0:
+        return INF
+    q = math.sqrt(disc)
+    if bp < 0.0:
+        return c / (q - bp)
+    return (bp + q) / (-a)  # a < 0: the surfaces catch up with a receding pair
+
+
+@kernel(inline=True)
+def growth_wall_dt(x, u, r0, rd, length):
+    """Time until a disk at x (velocity u, radius r0 growing at rd) touches the wall at 0 or
+    at ``length``, and which one (0: low, 1: high); (inf, -1) if neither."""
+    best = INF
+    side = -1
+    if u + rd > 0.0:
+        dt = (length - r0 - x) / (u + rd)
+        best = dt if dt > 0.0 else 0.0
+        side = 1
+    if rd - u > 0.0:
+        dt = (x - r0) / (rd - u)
+        if dt < 0.0:
+            dt = 0.0
+        if dt < best:
+            best = dt
+            side = 0
+    return best, side
+
+
+@kernel(inline=True)
+def scale_at(gp, t):
+    """lambda(t) of the current epoch."""
+    return gp.lam0 + gp.rate * t
+
+
+# ----------------------------------------------------------------------------- prediction
+@kernel(inline=True)
+def _pair_dt(pf, gp, j, t, xi, zi, uxi, uzi, ri):
+    xj, zj = position_at(pf, j, t)
+    dx = minimum_image(xi - xj, gp.lx, gp.periodic_x)
+    dz = minimum_image(zi - zj, gp.lz, gp.periodic_z)
+    sig = ri + pf[j, RADIUS]
+    return growth_contact_dt(dx, dz, uxi - pf[j, UX], uzi - pf[j, UZ], sig * scale_at(gp, t),
+                             sig * gp.rate)
+
+
+@kernel(inline=True)
+def _scan(pf, pi, head, gp, i, t, xlo, xhi, xw, zlo, zhi, zw, best, bestj):
+    """Earliest contact of i (streamed to t) with the disks in a block of cells."""
+    xi = pf[i, X]
+    zi = pf[i, Z]
+    uxi = pf[i, UX]
+    uzi = pf[i, UZ]
+    ri = pf[i, RADIUS]
+    for kz in range(zlo, zhi + 1):
+        cz = wrap(kz, gp.ncz) if zw else kz
+        for kx in range(xlo, xhi + 1):
+            cx = wrap(kx, gp.ncx) if xw else kx
+            j = head[cx + gp.ncx * cz]
+            while j >= 0:
+                if j != i:
+                    dt = _pair_dt(pf, gp, j, t, xi, zi, uxi, uzi, ri)
+                    if dt < best:
+                        best = dt
+                        bestj = j
+                j = pi[j, NXT]
+    return best, bestj
+
+
+@kernel(inline=True)
+def _store(pf, pi, tkey, tree, gp, i, t, best, bestj):
+    pf[i, COLL_S] = t + best
+    pi[i, PARTNER] = bestj if best < INF else NO_PARTNER
+    pi[i, PCOUNT] = pi[bestj, COUNT] if bestj >= 0 else 0
+    dt, d = crossing_ds(pf[i, X], pf[i, Z], pf[i, UX], pf[i, UZ], pi[i, CELL], gp)
+    pf[i, CROSS_S] = t + dt
+    pi[i, CROSS_DIR] = d
+    calendar.update(tkey, tree, i, min(pf[i, COLL_S], pf[i, CROSS_S]))
+
+
+@kernel
+def predict(pf, pi, tkey, tree, head, large_ids, gp, i, t):
+    """All events of particle i (streamed to t): walls, neighbour cells, large particles."""
+    best = INF
+    bestj = NO_PARTNER
+    x = pf[i, X]
+    z = pf[i, Z]
+    r = pf[i, RADIUS]
+    pinned = pf[i, INV_MASS] == 0.0
+    lam = scale_at(gp, t)
+    if not gp.periodic_x and not pinned:
+        dt, side = growth_wall_dt(x, pf[i, UX], r * lam, r * gp.rate, gp.lx)
+        if dt < best:
+            best = dt
+            bestj = WALL_XHI if side == 1 else WALL_XLO
+    if not gp.periodic_z and not pinned:
+        dt, side = growth_wall_dt(z, pf[i, UZ], r * lam, r * gp.rate, gp.lz)
+        if dt < best:
+            best = dt
+            bestj = WALL_ZHI if side == 1 else WALL_ZLO
+    c = pi[i, CELL]
+    large = pi[i, LARGE] != 0
+    wx = gp.winx if large else 1
+    wz = gp.winz if large else 1
+    xlo, xhi, xw = cell_range(c % gp.ncx, wx, gp.ncx, gp.periodic_x)
+    zlo, zhi, zw = cell_range(c // gp.ncx, wz, gp.ncz, gp.periodic_z)
+    best, bestj = _scan(pf, pi, head, gp, i, t, xlo, xhi, xw, zlo, zhi, zw, best, bestj)
+    for j in large_ids:
+        if j != i:
+            dt = _pair_dt(pf, gp, j, t, x, z, pf[i, UX], pf[i, UZ], r)
+            if dt < best:
+                best = dt
+                bestj = j
+    _store(pf, pi, tkey, tree, gp, i, t, best, bestj)
+
+
+@kernel
+def _predict_after_crossing(pf, pi, tkey, tree, head, gp, i, t, d):
+    """Scan only the strip of cells that became adjacent; keep the stored collision unless
+    the strip holds an earlier one."""
+    c = pi[i, CELL]
+    cx = c % gp.ncx
+    cz = c // gp.ncx
+    large = pi[i, LARGE] != 0
+    wx = gp.winx if large else 1
+    wz = gp.winz if large else 1
+    if d < 2:
+        xlo, xhi, xw = new_strip(cx, 1 if d == 1 else -1, wx, gp.ncx, gp.periodic_x)
+        zlo, zhi, zw = cell_range(cz, wz, gp.ncz, gp.periodic_z)
+    else:
+        xlo, xhi, xw = cell_range(cx, wx, gp.ncx, gp.periodic_x)
+        zlo, zhi, zw = new_strip(cz, 1 if d == 3 else -1, wz, gp.ncz, gp.periodic_z)
+    best = pf[i, COLL_S] - t
+    bestj = pi[i, PARTNER]
+    pcount = pi[i, PCOUNT]
+    if xlo <= xhi and zlo <= zhi:
+        best2, bestj2 = _scan(pf, pi, head, gp, i, t, xlo, xhi, xw, zlo, zhi, zw, INF,
+                              NO_PARTNER)
+        if best2 < best:
+            best = best2
+            bestj = bestj2
+            pcount = pi[bestj, COUNT]
+    pf[i, COLL_S] = t + best
+    pi[i, PARTNER] = bestj
+    pi[i, PCOUNT] = pcount
+    dt, dd = crossing_ds(pf[i, X], pf[i, Z], pf[i, UX], pf[i, UZ], pi[i, CELL], gp)
+    pf[i, CROSS_S] = t + dt
+    pi[i, CROSS_DIR] = dd
+    calendar.update(tkey, tree, i, min(pf[i, COLL_S], pf[i, CROSS_S]))
+
+
+# ----------------------------------------------------------------------------- collisions
+@kernel(inline=True)
+def _kinetic(pf, i):
+    return 0.5 * pf[i, MASS] * (pf[i, UX] * pf[i, UX] + pf[i, UZ] * pf[i, UZ])
+
+
+@kernel
+def _pair_collision(pf, pi, counters, accum, gp, i, j, t):
+    """Elastic collision relative to the growing contact surface (separation speed
+    sigma rate); momentum conserved, pinned disks (INV_MASS 0) keep u = 0."""
+    stream(pf, i, t)
+    stream(pf, j, t)
+    dx = minimum_image(pf[i, X] - pf[j, X], gp.lx, gp.periodic_x)
+    dz = minimum_image(pf[i, Z] - pf[j, Z], gp.lz, gp.periodic_z)
+    r = math.sqrt(dx * dx + dz * dz)
+    nx = dx / r
+    nz = dz / r
+    sig = pf[i, RADIUS] + pf[j, RADIUS]
+    sd = sig * gp.rate
+    gn = (pf[i, UX] - pf[j, UX]) * nx + (pf[i, UZ] - pf[j, UZ]) * nz
+    counters[C_COLLISIONS] += 1
+    if gn >= sd:
+        return  # surfaces already separating (round-off): nothing to do
+    ke0 = _kinetic(pf, i) + _kinetic(pf, j)
+    dgn = 2.0 * (sd - gn) + _SEPARATION_BIAS * sd
+    mu = 1.0 / (pf[i, INV_MASS] + pf[j, INV_MASS])
+    ai = mu * pf[i, INV_MASS] * dgn
+    aj = mu * pf[j, INV_MASS] * dgn
+    pf[i, UX] += ai * nx
+    pf[i, UZ] += ai * nz
+    pf[j, UX] -= aj * nx
+    pf[j, UZ] -= aj * nz
+    accum[G_KINETIC] += _kinetic(pf, i) + _kinetic(pf, j) - ke0
+    accum[G_VIRIAL] += sig * scale_at(gp, t) * mu * dgn
+    pi[i, COUNT] += 1
+    pi[j, COUNT] += 1
+
+
+@kernel
+def _wall_collision(pf, pi, counters, accum, gp, i, code, t):
+    """Elastic reflection relative to the growing disk surface: at the high wall
+    (u + rd)' = -(u + rd), at the low wall (u - rd)' = -(u - rd)."""
+    stream(pf, i, t)
+    axis = 0 if (code == WALL_XLO or code == WALL_XHI) else 1
+    rd = pf[i, RADIUS] * gp.rate
+    u = pf[i, UX + axis]
+    ke0 = _kinetic(pf, i)
+    if code == WALL_XHI or code == WALL_ZHI:
+        if u + rd <= 0.0:
+            return
+        pf[i, UX + axis] = -u - (2.0 + _SEPARATION_BIAS) * rd
+    else:
+        if u - rd >= 0.0:
+            return
+        pf[i, UX + axis] = -u + (2.0 + _SEPARATION_BIAS) * rd
+    accum[G_KINETIC] += _kinetic(pf, i) - ke0
+    counters[C_WALL] += 1
+    pi[i, COUNT] += 1
+
+
+# ----------------------------------------------------------------------------- the loop
+@kernel
+def advance(w, gp, t_end, max_events, kinetic_max):
+    """Process events with time < t_end [time since the epoch start].
+
+    Returns (status, t_reached, events_done): ST_DONE at t_end, ST_BUDGET after max_events,
+    ST_HOT when the kinetic energy exceeds kinetic_max (rescale and start a new epoch),
+    ST_NAN on a non-finite event time. Nothing at t_reached has been processed yet, so all
+    particles may be streamed to it.
+    """
+    pf, pi, tkey, tree, head, large_ids = w.pf, w.pi, w.tkey, w.tree, w.head, w.large_ids
+    counters = w.counters
+    accum = w.accum
+    n_done = 0
+    while True:
+        i, t = calendar.top(tkey, tree)
+        if not (t < t_end):
+            if math.isnan(t):
+                return ST_NAN, t, n_done
+            return ST_DONE, t_end, n_done
+        if n_done >= max_events:
+            return ST_BUDGET, t, n_done
+        if accum[G_KINETIC] > kinetic_max:
+            return ST_HOT, t, n_done
+        n_done += 1
+        counters[C_EVENTS] += 1
+        a = i
+        b = -1
+        if t == pf[i, COLL_S]:
+            j = pi[i, PARTNER]
+            if j >= 0:
+                if pi[j, COUNT] != pi[i, PCOUNT]:
+                    counters[C_STALE] += 1
+                    stream(pf, i, t)
+                else:
+                    _pair_collision(pf, pi, counters, accum, gp, i, j, t)
+                    b = j
+            else:
+                _wall_collision(pf, pi, counters, accum, gp, i, j, t)
+        else:
+            stream(pf, i, t)
+            d = pi[i, CROSS_DIR]
+            move_to_neighbour(pf, pi, head, gp, i, d)
+            counters[C_CROSSINGS] += 1
+            _predict_after_crossing(pf, pi, tkey, tree, head, gp, i, t, d)
+            a = -1
+        if a >= 0:
+            predict(pf, pi, tkey, tree, head, large_ids, gp, a, t)
+        if b >= 0:
+            predict(pf, pi, tkey, tree, head, large_ids, gp, b, t)
+
+
+@kernel
+def synchronise(w, t):
+    """Stream every particle to t and restart the clocks at 0 (the driver then starts a new
+    epoch with lam0 = lambda(t))."""
+    pf = w.pf
+    for i in range(pf.shape[0]):
+        stream(pf, i, t)
+        pf[i, SCLOCK] = 0.0
+
+
+@kernel
+def start(w, gp):
+    """Build the cell lists and predict every particle's events (all clocks at 0)."""
+    pf = w.pf
+    build_cells(pf, w.pi, w.head, gp)
+    n = pf.shape[0]
+    w.tkey[:] = INF
+    calendar.build(w.tkey, w.tree, n)
+    for i in range(n):
+        predict(pf, w.pi, w.tkey, w.tree, w.head, w.large_ids, gp, i, 0.0)
