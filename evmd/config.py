@@ -151,7 +151,7 @@ class Packing:
 
     protocol: str = "lubachevsky-stillinger"
     """compression protocol: "lubachevsky-stillinger" (event-driven growth of all radii)"""
-    growth_rate: float = 0.02
+    growth_rate: float = 0.002
     """[1/time] d lambda/dt, the rate at which every radius R_i lambda grows towards its final
     value (lambda -> 1), in units where the compression runs at T = 1 and m_s = 1"""
     start_fraction: float = 0.35

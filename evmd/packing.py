@@ -141,13 +141,19 @@ def _growth_world(pos, vel, radii, masses, pinned, large, box, w_min):
     n = len(radii)
     ncx = _cells_along(box.lx, w_min)
     ncz = _cells_along(box.lz, w_min)
-    for axis, nc, length, periodic in (("x", ncx, box.lx, box.periodic_x),
-                                       ("z", ncz, box.lz, box.periodic_z)):
-        if nc < (3 if periodic else 1):
+    r_fluid = float(radii[~large].max()) if (~large).any() else 0.0
+    reach = float(radii.max()) + r_fluid
+    win = [int(math.ceil(reach / (box.lx / ncx))), int(math.ceil(reach / (box.lz / ncz)))]
+    for axis, nc, length, periodic, wl in (("x", ncx, box.lx, box.periodic_x, win[0]),
+                                           ("z", ncz, box.lz, box.periodic_z, win[1])):
+        # on a periodic axis every scanned neighbour must be nearer than L/2, or the minimum
+        # image can flip between predictions: 4 cells, and 2 win + 2 for a large particle
+        need = max(4, 2 * wl + 2) if large.any() else 4
+        if nc < (need if periodic else 1):
             raise ConfigError(
                 f"box length L{axis} = {length:.4g} holds {nc} cell(s) of width >= {w_min:.4g}; "
-                f"a periodic axis needs at least 3 (increase system.n or change "
-                f"system.aspect_ratio)")
+                f"the compression needs at least {need} on a periodic axis (increase system.n "
+                f"or change system.aspect_ratio)")
     pf = np.zeros((n, L.NF))
     pf[:, L.X:L.Z + 1] = pos
     pf[:, L.UX:L.UZ + 1] = vel
@@ -168,12 +174,9 @@ def _growth_world(pos, vel, radii, masses, pinned, large, box, w_min):
         large_ids=np.flatnonzero(large).astype(np.int64), force=np.zeros((1, 2)),
         counters=np.zeros(L.N_COUNTERS, dtype=np.int64), accum=np.zeros(L.N_ACCUMULATORS),
         pairs=np.zeros((L.N_SPECIES, L.N_SPECIES), dtype=np.int64))
-    r_fluid = float(radii[~large].max()) if (~large).any() else 0.0
-    reach = float(radii.max()) + r_fluid
-    wx, wz = box.lx / ncx, box.lz / ncz
     cells = dict(lx=float(box.lx), lz=float(box.lz), periodic_x=bool(box.periodic_x),
-                 periodic_z=bool(box.periodic_z), ncx=int(ncx), ncz=int(ncz), wx=float(wx),
-                 wz=float(wz), winx=int(math.ceil(reach / wx)), winz=int(math.ceil(reach / wz)))
+                 periodic_z=bool(box.periodic_z), ncx=int(ncx), ncz=int(ncz),
+                 wx=float(box.lx / ncx), wz=float(box.lz / ncz), winx=win[0], winz=win[1])
     return w, cells
 
 

@@ -24,6 +24,7 @@ The file is written under a temporary name in the output directory and renamed i
 
 from __future__ import annotations
 
+import dataclasses
 import datetime
 import json
 import math
@@ -71,6 +72,7 @@ def prepare(config, out_dir, members: int = 1, root_seed: int | None = None,
     if path.exists() and not overwrite:
         raise PreparedExistsError(f"{out} already holds an ensemble ({path}); use --overwrite "
                                   f"to replace it")
+    created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{PREPARED_FILE}.", suffix=".tmp", dir=out)
     os.close(fd)
@@ -83,7 +85,7 @@ def prepare(config, out_dir, members: int = 1, root_seed: int | None = None,
             a["root_seed"] = root
             a["members"] = int(members)
             a["protocol"] = cfg.packing.protocol
-            a["protocol_parameters"] = json.dumps(vars(cfg.packing), sort_keys=True)
+            a["protocol_parameters"] = json.dumps(dataclasses.asdict(cfg.packing), sort_keys=True)
             a["created"] = datetime.datetime.now(datetime.timezone.utc).isoformat()
             grp = h5.create_group("members")
             for k, seq in enumerate(member_seeds(root, members)):
@@ -104,6 +106,8 @@ def prepare(config, out_dir, members: int = 1, root_seed: int | None = None,
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        if created and not any(out.iterdir()):
+            out.rmdir()
         raise
     return path
 
