@@ -488,10 +488,11 @@ def test_cli_prepare(tmp_path):
 @pytest.mark.parametrize("n,boundary,aspect,rate", [(5000, "periodic", 1.0, 0.002),
                                                     (5000, "periodic-x", 0.5, 0.002),
                                                     (20000, "periodic-x", 0.5, 0.002),
-                                                    (5000, "walls", 5.0, 0.0002)])
+                                                    (20000, "walls", 5.0, 0.001)])
 def test_compress_084_large(n, boundary, aspect, rate):
-    """eta = 0.84 at the paper's sizes and boxes (walls need slow growth: the wall layer
-    packs worse, see docs/packing.md)."""
+    """eta = 0.84 at the paper's sizes and boxes. Hard walls lower the jamming point (the
+    disk layer at a flat wall packs worse): N = 20000 in a 5:1 box jams at ~0.841 with
+    growth_rate 0.002, N = 5000 at ~0.838 (docs/packing.md), so walls use N = 20000."""
     cfg = cfg_of(n, 0.84, boundary, aspect, "center" if boundary != "walls" else "left",
                  growth_rate=rate)
     state, _ = packing.compress(cfg, np.random.default_rng(1))
