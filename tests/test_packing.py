@@ -9,8 +9,6 @@ psi_6.
 import json
 import math
 import os
-import sys
-from pathlib import Path
 
 import h5py
 import numpy as np
@@ -24,9 +22,8 @@ from evmd.kernels import growth
 from evmd.kernels import layout as L
 from evmd.state import Box, State, random_placement
 from evmd.structure import BondOrientationalOrder
+from tests.lsref import LSReference
 
-sys.path.insert(0, str(Path(__file__).parent))
-from lsref import LSReference  # noqa: E402
 
 
 # ----------------------------------------------------------------------------- helpers
