@@ -59,6 +59,9 @@ class Derived:
     ncz: int
     cell_width_x: float
     cell_width_z: float
+    window_x: int
+    """cells a large particle scans either side of its own"""
+    window_z: int
     expected_event_rate: float
     """rough events per unit time, for the watchdog [1/time]"""
 
@@ -107,20 +110,31 @@ def derive(cfg: Config, state: State) -> Derived:
     box = state.box
     ncx = _cells_along(box.lx, w_min)
     ncz = _cells_along(box.lz, w_min)
-    for axis, nc, length, periodic in (("x", ncx, box.lx, box.periodic_x),
-                                       ("z", ncz, box.lz, box.periodic_z)):
-        if nc < (3 if periodic else 1):
+    # a large particle (the intruder) scans win cells either side of its own
+    large = state.species == INTRUDER
+    reach = float(state.radii.max()) + r_fluid
+    winx = max(1, math.ceil(reach / (box.lx / ncx))) if large.any() else 1
+    winz = max(1, math.ceil(reach / (box.lz / ncz))) if large.any() else 1
+    for axis, nc, win, length, periodic in (("x", ncx, winx, box.lx, box.periodic_x),
+                                            ("z", ncz, winz, box.lz, box.periodic_z)):
+        # Periodic axes need 2 win + 2 cells: then every pair that can touch before one of
+        # them leaves its cell is nearer than L/2 in its touching image, so the minimum image
+        # at prediction time is the colliding one and a crossing only brings in new cells.
+        need = 2 * win + 2 if periodic else 1
+        if nc < need:
+            what = "the intruder's window" if win > 1 else "disks"
             raise ConfigError(
                 f"box length L{axis} = {length:.4g} holds {nc} cell(s) of width >= {w_min:.4g}; "
-                f"a periodic axis needs at least 3 (increase system.n or change "
-                f"system.aspect_ratio/cell_size)")
+                f"a periodic axis needs at least {need} for {what} (2 x {win} + 2 cells, so "
+                f"that the minimum image of every pair that can touch is unambiguous); "
+                f"increase system.n or change system.aspect_ratio/cell_size")
     n = state.n
     v_th = math.sqrt(cfg.driving.temperature / masses.min())
     rate = n * (omega / 2 + f_dr * (kind != "none") + 4.0 * v_th / w_min)
     if math.isfinite(force_dt):
         rate += 1.0 / force_dt
     return Derived(box.lx, box.lz, n, eta, omega, m_eff, kind, f_dr if kind != "none" else 0.0,
-                   p_dr, force_dt, ncx, ncz, box.lx / ncx, box.lz / ncz, rate)
+                   p_dr, force_dt, ncx, ncz, box.lx / ncx, box.lz / ncz, winx, winz, rate)
 
 
 def _cells_along(length, w_min):
@@ -185,8 +199,6 @@ class Simulation:
         guarded = d.restitution < 1.0 or d.wall_restitution < 1.0
         tc = d.tc_time if (guarded and d.collapse_guard in ("tc", "both")) else 0.0
         vg = d.guard_velocity if (guarded and d.collapse_guard in ("velocity", "both")) else 0.0
-        r_fluid = float(state.radii[~large].max()) if (~large).any() else 0.0
-        reach = float(state.radii.max()) + r_fluid
         kick_mode = {"none": 0, "single": 1, "pair": 2}[der.kick_kind]
         mean_interval = math.inf
         if kick_mode:
@@ -197,8 +209,7 @@ class Simulation:
             lz=float(self.box.lz), periodic_x=bool(self.box.periodic_x),
             periodic_z=bool(self.box.periodic_z), ncx=int(der.ncx), ncz=int(der.ncz),
             wx=float(der.cell_width_x), wz=float(der.cell_width_z),
-            winx=int(math.ceil(reach / der.cell_width_x)),
-            winz=int(math.ceil(reach / der.cell_width_z)),
+            winx=int(der.window_x), winz=int(der.window_z),
             tc_s=float(s_of_t(tc, d.friction)), guard_velocity=float(vg), kick_mode=kick_mode,
             kick_amplitude=float(der.kick_amplitude), kick_mean_interval=float(mean_interval),
             kick_range=float(cfg.driving.kick_range), force_interval=float(der.force_interval))

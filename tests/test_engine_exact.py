@@ -165,7 +165,6 @@ def _random_small_system(rng, n, boundary, intruder, eta):
     # friction and dissipation small enough that 1000 events happen before motion dies out
     ("periodic", False, 20, 0.3, 0.99, 0.005),
     ("periodic", True, 20, 0.3, 1.0, 0.0),
-    ("periodic", True, 12, 0.35, 0.99, 0.005),  # intruder window covers the whole box
     ("walls", True, 20, 0.3, 0.99, 0.002),
     ("periodic-x", False, 20, 0.4, 0.995, 0.0),
 ])
@@ -232,8 +231,34 @@ def test_bad_input_names_parameter():
 
 
 def test_too_few_cells_is_an_error():
-    with pytest.raises(ConfigError, match="at least 3"):
-        Simulation({"system": {"n": 4, "packing_fraction": 0.3}})
+    """Periodic axes need 2 w + 2 cells (w = 1 for disks, 2 for the intruder's window)."""
+    with pytest.raises(ConfigError, match="at least 4"):
+        Simulation({"system": {"n": 5, "packing_fraction": 0.3}})
+    Simulation({"system": {"n": 8, "packing_fraction": 0.3}})  # 4 x 4 cells: allowed
+    with pytest.raises(ConfigError, match="at least 6 for the intruder"):
+        Simulation({"system": {"n": 8, "packing_fraction": 0.3}, "intruder": {"enabled": True}})
+
+
+def test_small_periodic_box_has_no_missed_collisions():
+    """Regression: with 3 periodic cells the minimum image at prediction time was not always
+    the colliding image and disks passed through each other (min_gap -0.99). The smallest box
+    allowed now (4 cells per axis) keeps every gap >= 0 over thousands of collisions."""
+    from evmd import ObservableRecorder
+    from evmd.state import random_placement, maxwell_velocities, Box, State
+    for seed in range(5):
+        rng = np.random.default_rng(seed)
+        radii = np.array([1.0, 1.0, 1.25, 1.25, 1.0, 1.25])
+        masses = radii**2
+        box = Box(10.2, 10.1, "periodic")
+        pos = random_placement(radii, box, rng)
+        st = State(pos, maxwell_velocities(masses, 1.0, rng), radii, masses,
+                   np.array([0, 0, 1, 1, 0, 1]), box)
+        sim = make_sim(st)
+        assert (sim.prm.ncx, sim.prm.ncz) == (4, 4)
+        rec = sim.add_operation(ObservableRecorder(0.05))  # an overlap would last ~1 time unit
+        sim.run(until=400.0)
+        assert sim.counters["collisions"] > 500
+        assert rec.arrays()["min_gap"].min() > -1e-10
 
 
 def test_unreachable_packing_fraction_is_an_error():
