@@ -1,7 +1,5 @@
 """Conservation laws and the exact friction decay, with collisions on."""
 
-import math
-
 import numpy as np
 import pytest
 

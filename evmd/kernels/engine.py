@@ -21,15 +21,15 @@ import numpy as np
 from . import calendar
 from .boundaries import minimum_image, reflect
 from .cells import build as build_cells
-from .cells import cell_range, crossing_ds, insert, new_strip, remove, wrap
+from .cells import cell_range, crossing_ds, move_to_neighbour, new_strip, wrap
 from .driving import apply_impulse, choose_partner
 from .dynamics import decay, event_s, pair_contact_ds, s_of_t, stream, t_of_s, wall_contact_ds
 from .interactions import collide, wall_restitution_for
 from .layout import (
     C_COLLISIONS, C_CROSSINGS, C_EVENTS, C_FORCE_KICKS, C_GUARDED, C_KICK_FALLBACK, C_KICKS,
     C_STALE, C_WALL, CELL, COLL_S, COUNT, CROSS_DIR, CROSS_S, F_FORCE_IMPULSE_X,
-    F_FORCE_IMPULSE_Z, F_KICK_ENERGY, F_VIRIAL, F_WALL_IMPULSE, FORCE_S, FORCE_T, IMAGE_X,
-    IMAGE_Z, KICK_S, KICK_T, LARGE, LAST_COLL, MASS, NO_PARTNER, NXT, PARTNER, PCOUNT, RADIUS,
+    F_FORCE_IMPULSE_Z, F_KICK_ENERGY, F_VIRIAL, F_WALL_IMPULSE, FORCE_S, FORCE_T,
+    KICK_S, KICK_T, LARGE, LAST_COLL, MASS, NO_PARTNER, NXT, PARTNER, PCOUNT, RADIUS,
     SCLOCK, SPECIES, ST_BUDGET, ST_DONE, ST_NAN, ST_WATCHDOG, UX, UZ, WALL_XHI, WALL_XLO,
     WALL_ZHI, WALL_ZLO, X, Z,
 )
@@ -211,39 +211,7 @@ def _wall_collision(pf, pi, counters, accum, prm, i, code, s):
 def _crossing(pf, pi, tkey, tree, head, counters, prm, i, s):
     stream(pf, i, s)
     d = pi[i, CROSS_DIR]
-    c = pi[i, CELL]
-    cx = c % prm.ncx
-    cz = c // prm.ncx
-    if d == 0:
-        cx -= 1
-        if cx < 0:
-            cx += prm.ncx
-            pf[i, X] += prm.lx
-            pi[i, IMAGE_X] -= 1
-    elif d == 1:
-        cx += 1
-        if cx == prm.ncx:
-            cx = 0
-            pf[i, X] -= prm.lx
-            pi[i, IMAGE_X] += 1
-    elif d == 2:
-        cz -= 1
-        if cz < 0:
-            cz += prm.ncz
-            pf[i, Z] += prm.lz
-            pi[i, IMAGE_Z] -= 1
-    else:
-        cz += 1
-        if cz == prm.ncz:
-            cz = 0
-            pf[i, Z] -= prm.lz
-            pi[i, IMAGE_Z] += 1
-    nc = cx + prm.ncx * cz
-    if pi[i, LARGE]:
-        pi[i, CELL] = nc
-    else:
-        remove(pi, head, i)
-        insert(pi, head, i, nc)
+    move_to_neighbour(pf, pi, head, prm, i, d)
     counters[C_CROSSINGS] += 1
     _predict_after_crossing(pf, pi, tkey, tree, head, prm, i, s, d)
 
