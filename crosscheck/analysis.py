@@ -9,7 +9,7 @@ velocities (N, 2), masses (N,), species (N,)) in evmd's (x, z) axes.
   per-interval velocities (evmd.analysis.rate_estimate, as `evmd summary`);
 * momentum front: P_x(x) = sum of m v_x of the fluid disks in each x bin (the z average up to
   the factor 1/Lz); centre x_cm = sum x P / sum P and width Delta = sqrt(sum (x - x_cm)^2 P /
-  sum P), both over the bins with P >= 10% of the peak; V_cm and V_br are the least-squares slopes of x_cm(t) and Delta(t) in a common time
+  sum P), both over the connected bins around the peak with P >= 10% of it; V_cm and V_br are the least-squares slopes of x_cm(t) and Delta(t) in a common time
   window; error bars from independent replicas.
 """
 
@@ -69,17 +69,21 @@ def momentum_profile(x, vx, masses, lx: float, bins: int, species=None):
 
 
 def front_moments(centres, profile, floor: float = FLOOR) -> tuple[float, float]:
-    """(x_cm, Delta) of a momentum profile over the bins holding at least ``floor`` x the
-    peak value (thermal noise in the far bins would otherwise dominate the second moment);
-    nan if the profile has no positive peak."""
+    """(x_cm, Delta) of a momentum profile over the connected run of bins around the peak
+    that hold at least ``floor`` x the peak value (thermal noise in far bins would otherwise
+    dominate the second moment); nan if the profile has no positive peak."""
     p = np.asarray(profile, dtype=float)
-    if not p.max() > 0:
+    k = int(np.argmax(p))
+    if not p[k] > 0:
         return float("nan"), float("nan")
-    p = np.where(p >= floor * p.max(), p, 0.0)
-    tot = p.sum()
-    xc = float(np.sum(centres * p) / tot)
-    var = float(np.sum((centres - xc) ** 2 * p) / tot)
-    return xc, float(np.sqrt(var))
+    low = p < floor * p[k]
+    left = np.flatnonzero(low[:k])
+    right = np.flatnonzero(low[k:])
+    lo = left[-1] + 1 if len(left) else 0
+    hi = k + right[0] if len(right) else len(p)
+    c, w = np.asarray(centres, dtype=float)[lo:hi], p[lo:hi]
+    xc = float(np.sum(c * w) / w.sum())
+    return xc, float(np.sqrt(np.sum((c - xc) ** 2 * w) / w.sum()))
 
 
 @dataclass
@@ -114,14 +118,15 @@ def front_window(track: FrontTrack, lx: float, force: float, reach: float = 0.8,
     (x_cm + 2 Delta) passes ``reach`` * lx (the far wall reflects it); t_lo = max(formation,
     start_fraction * t_hi). Computed once (from evmd) and used for both codes."""
     carried = track.profiles.sum(axis=1)
-    formed = np.flatnonzero(carried >= 0.5 * force * track.time)
-    formed = formed[track.time[formed] > 0]
-    if not len(formed):
-        raise ValueError("the fluid never carries half of the force impulse: no front")
-    k0 = formed[0]
     lead = track.centre + 2.0 * track.width
-    beyond = np.flatnonzero(lead[k0:] >= reach * lx)
-    k1 = k0 + (beyond[0] - 1 if len(beyond) else len(lead) - 1 - k0)
+    inside = np.isfinite(lead) & (lead < reach * lx)
+    ok = np.flatnonzero((carried >= 0.5 * force * track.time) & (track.time > 0) & inside)
+    if not len(ok):
+        raise ValueError("no frame where the fluid carries half of the force impulse inside "
+                         "the box: no front to fit")
+    k0 = ok[0]
+    out = np.flatnonzero(~inside[k0:])
+    k1 = k0 + out[0] - 1 if len(out) else len(lead) - 1
     if k1 - k0 < 3:
         raise ValueError("the front reaches the far wall before it can be fitted: sample more "
                          "often or use a longer box")

@@ -8,7 +8,7 @@ it; one analysis (crosscheck.analysis) is applied to both outputs. Each case ret
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -69,7 +69,7 @@ class TemperatureSpec:
     relax: float = 5.0
     """[time] both codes, discarded (the soft fluid relaxes to its own T)"""
     measure: float = 50.0
-    stiffness_point: tuple = (0.6, 0.9)
+    stiffness_point: tuple = (0.8, 0.9)
     stiffness_kn: tuple = (1e5, 1e6, 1e7)
     langevin: bool = True
     sample_interval: float = 0.05
@@ -119,7 +119,7 @@ def run_temperature(spec: TemperatureSpec, out: Path, seed: int = 1, nprocs=None
                             inputs=inputs)
             est = A.stationary_mean(lr.observables, "temperature", t_eq)
             _cost(res, key, f"lammps kn={cm.kn:.0e}", total, lr.wall_seconds, st.n)
-            conv.append({"kn": cm.kn, "dt": cm.dt, "T": _pair(est)})
+            conv.append({"kn": cm.kn, "dt": cm.dt, "value": _pair(est)})
             log(f"[temperature] {key} kn={cm.kn:.0e}: lammps T = {est.mean:.4f} +- {est.sem:.4f}"
                 f" ({lr.wall_seconds:.1f} s)")
             if kn is None or cm.kn == 1e6:
@@ -129,7 +129,7 @@ def run_temperature(spec: TemperatureSpec, out: Path, seed: int = 1, nprocs=None
                     row[f"lammps_T_{sp}"] = _pair(A.stationary_mean(
                         lr.observables, f"temperature_{sp}", t_eq))
         if len(conv) > 1:
-            res.series["stiffness"] = {"point": key, "evmd": row["evmd"], "runs": conv}
+            res.series["stiffness"] = [{"point": key, "evmd": row["evmd"], "runs": conv}]
         if spec.langevin:
             cm = ContactModel.from_rule(st.masses, st.radii, eps,
                                         thermal_max_speed(spec.temperature, st.masses))
@@ -224,17 +224,20 @@ def run_mobility(spec: MobilitySpec, out: Path, seed: int = 1, nprocs=None, init
 class FrontSpec:
     n: int = 5000
     etas: tuple = (0.8, 0.65)
-    """0.8 is the paper's (needs a compressed state); 0.65 runs from evmd's lattice start"""
+    """0.8 is the paper's (compressed start state); 0.65 from a lattice start"""
     eps: float = 0.9
     temperature: float = 0.1
     force: float = 500.0
     aspect_ratio: float = 5.0
     replicas: int = 3
     equilibration: float = 20.0
-    frame_interval: float = 0.1
+    frame_interval: float = 0.05
     bins: int = 50
-    evmd_duration_factor: float = 0.12
-    """evmd runs for this x Lx [time] (the front crosses the box at ~15-20 R_s/time)"""
+    stiffness_factors: tuple = (0.1, 1.0, 10.0)
+    """kn/kn_rule of the stiffness series (first eta, replica 0); () for none"""
+    max_duration_factor: float = 0.2
+    """evmd runs until the front passes the far wall, at most this x Lx [time] (the front
+    crosses the box at ~15-35 R_s/time)"""
 
     @classmethod
     def quick(cls):
@@ -258,9 +261,17 @@ def run_front(spec: FrontSpec, out: Path, seed: int = 1, nprocs=None, initial=No
             for r in range(spec.replicas):
                 st = equilibrated_state(cfg, _seed(seed, eta, r), spec.equilibration, initial, r)
                 lx = st.box.lx
-                t_run = spec.evmd_duration_factor * lx
-                ev = run_evmd(cfg, st, _seed(seed, eta, r, 1), t_run, spec.frame_interval,
-                              spec.frame_interval)
+
+                def past_wall(frames, lx=lx):
+                    """The front has reached the far wall (or the wall took its momentum)."""
+                    tr = A.track_front(frames[-1:], lx, spec.bins)
+                    t, carried = tr.time[0], tr.profiles[0].sum()
+                    return bool(tr.centre[0] + 2 * tr.width[0] > lx
+                                or (t >= 1.0 and carried < 0.25 * spec.force * t))
+
+                ev = run_evmd(cfg, st, _seed(seed, eta, r, 1), spec.max_duration_factor * lx,
+                              spec.frame_interval, spec.frame_interval, stop=past_wall,
+                              check_interval=0.25)
                 tr_e = A.track_front(ev.frames, lx, spec.bins)
                 win = A.front_window(tr_e, lx, spec.force)
                 # evmd ran past the window to find it; time the window alone (same seed: same run)
@@ -283,6 +294,9 @@ def run_front(spec: FrontSpec, out: Path, seed: int = 1, nprocs=None, initial=No
                     speeds[code][0].append(vc.mean)
                     speeds[code][1].append(vb.mean)
                     tracks[code].append(tr)
+                if r == 0 and eta == spec.etas[0] and spec.stiffness_factors:
+                    res.series["stiffness"] = _front_stiffness(
+                        spec, tag, job, win, lx, tr_e, out, inputs, log)
                 log(f"[front] {tag} replica {r}: window {win[0]:.2f}-{win[1]:.2f}, kn {cm.kn:.0e},"
                     f" V_cm evmd {speeds['evmd'][0][-1]:.2f} lammps {speeds['lammps'][0][-1]:.2f};"
                     f" V_br evmd {speeds['evmd'][1][-1]:.2f} lammps {speeds['lammps'][1][-1]:.2f}"
@@ -296,8 +310,28 @@ def run_front(spec: FrontSpec, out: Path, seed: int = 1, nprocs=None, initial=No
                                            for code in speeds}
         res.table[f"V_cm({tag})"]["paper_eta0.80_N5000"] = [16.51, 0.0]
         res.table[f"V_br({tag})"]["paper_eta0.80_N5000"] = [10.89, 0.0]
-        res.series[tag] = {"tracks": tracks, "window": win, "lx": lx}
+        res.series.setdefault("fronts", {})[tag] = {"tracks": tracks, "window": win, "lx": lx}
     return res
+
+
+def _front_stiffness(spec, tag, job, win, lx, tr_e, out, inputs, log):
+    """V_cm and V_br of one replica for kn = factor x the rule's kn (same start, same kicks)."""
+    ev_c, ev_b = A.front_speeds(tr_e, win)
+    runs = {"V_cm": [], "V_br": []}
+    for f in spec.stiffness_factors:
+        c0 = job.contact
+        cm = ContactModel.from_rule(job.state.masses, job.state.radii, c0.eps, c0.v_max,
+                                    kn=c0.kn * f)
+        lr = runner.run(replace(job, contact=cm), win[1] + spec.frame_interval,
+                        out / "lammps" / f"front_{tag}_kn{cm.kn:.0e}", inputs=inputs)
+        tr = A.track_front(read_frames(lr.dump, cm.dt, job.state.time), lx, spec.bins)
+        vc, vb = A.front_speeds(tr, win)
+        runs["V_cm"].append({"kn": cm.kn, "dt": cm.dt, "value": _pair(vc)})
+        runs["V_br"].append({"kn": cm.kn, "dt": cm.dt, "value": _pair(vb)})
+        log(f"[front] {tag} stiffness kn={cm.kn:.0e}: V_cm {vc.mean:.2f}, V_br {vb.mean:.2f} "
+            f"(evmd {ev_c.mean:.2f}, {ev_b.mean:.2f}; {lr.wall_seconds:.1f} s)")
+    return [{"point": f"V_cm({tag}), replica 0", "evmd": _pair(ev_c), "runs": runs["V_cm"]},
+            {"point": f"V_br({tag}), replica 0", "evmd": _pair(ev_b), "runs": runs["V_br"]}]
 
 
 RUNNERS = {"temperature": (TemperatureSpec, run_temperature),

@@ -33,14 +33,23 @@ class EvmdResult:
 
 
 def run_evmd(cfg, state: State, seed: int, duration: float, sample_interval: float,
-             frame_interval: float = 0.0) -> EvmdResult:
-    """Run evmd under ``cfg`` from ``state`` for ``duration`` [time]."""
+             frame_interval: float = 0.0, stop=None, check_interval: float = 0.5) -> EvmdResult:
+    """Run evmd under ``cfg`` from ``state`` for ``duration`` [time]; with ``stop`` (a
+    callable(frames) -> bool) the run ends early at the first multiple of check_interval
+    where it returns True."""
     sim = evmd.Simulation(cfg, seed=seed, state=state)
     sim._warm_up()  # compile outside the timing
     rec = sim.add_operation(evmd.ObservableRecorder(sample_interval))
     frames = sim.add_operation(_Frames(frame_interval)) if frame_interval > 0 else None
     t0 = _time.perf_counter()
-    sim.run(duration=duration)
+    if stop is None:
+        sim.run(duration=duration)
+    else:
+        end = sim.time + duration
+        while sim.time < end - 1e-12:
+            sim.run(until=min(end, sim.time + check_interval))
+            if stop(frames.frames if frames else []):
+                break
     wall = _time.perf_counter() - t0
     return EvmdResult(rec.arrays(), frames.frames if frames else [], wall, sim.counters,
                       sim.derived.to_dict())

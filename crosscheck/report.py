@@ -35,15 +35,14 @@ def markdown(res, command: str) -> str:
             lines.append(f"| {key} | " + " | ".join(_fmt(row.get(c, "")) for c in cols) + " |")
     for key, why in res.skipped.items():
         lines.append(f"\nSkipped {key}: {why}")
-    if "stiffness" in res.series:
-        s = res.series["stiffness"]
+    for s in res.series.get("stiffness", []):
         lines += ["", f"Stiffness series at {s['point']} (evmd {_fmt(s['evmd'])}):", "",
-                  "| kn | dt | LAMMPS T | LAMMPS - evmd |", "|---|---|---|---|"]
+                  "| kn | dt | LAMMPS | LAMMPS - evmd |", "|---|---|---|---|"]
         for run in s["runs"]:
-            d = run["T"][0] - s["evmd"][0]
-            e = float(np.hypot(run["T"][1], s["evmd"][1]))
-            lines.append(f"| {run['kn']:.0e} | {run['dt']:.3g} | {_fmt(run['T'])} | "
-                         f"{d:+.4f} ± {e:.4f} |")
+            d = run["value"][0] - s["evmd"][0]
+            e = float(np.hypot(run["value"][1], s["evmd"][1]))
+            lines.append(f"| {run['kn']:.0e} | {run['dt']:.3g} | {_fmt(run['value'])} | "
+                         f"{d:+.4g} ± {e:.2g} |")
     if res.cost:
         lines += ["", "Cost (wall seconds for the same physical time and state point):", "",
                   "| point | code | N | physical time | wall [s] |", "|---|---|---|---|---|"]
@@ -103,19 +102,19 @@ def plot(res, out: Path):
         fig.tight_layout()
         fig.savefig(out / "temperature.png", dpi=120)
         plt.close(fig)
-    if "stiffness" in res.series:
-        s = res.series["stiffness"]
-        fig, ax = plt.subplots(figsize=(4.5, 3.4))
-        kn = np.array([r["kn"] for r in s["runs"]])
-        t = np.array([r["T"] for r in s["runs"]])
-        ax.errorbar(kn, t[:, 0], t[:, 1], fmt="s-", label="LAMMPS")
-        ax.axhspan(s["evmd"][0] - s["evmd"][1], s["evmd"][0] + s["evmd"][1], color="C1",
-                   alpha=0.3, label="evmd (hard disks)")
-        ax.set_xscale("log")
-        ax.set_xlabel("kn")
-        ax.set_ylabel("T")
-        ax.set_title(s["point"], fontsize=8)
-        ax.legend(fontsize=7)
+    series = res.series.get("stiffness", [])
+    if series:
+        fig, axs = plt.subplots(1, len(series), figsize=(4.5 * len(series), 3.4), squeeze=False)
+        for ax, s in zip(axs[0], series):
+            kn = np.array([r["kn"] for r in s["runs"]])
+            v = np.array([r["value"] for r in s["runs"]])
+            ax.errorbar(kn, v[:, 0], v[:, 1], fmt="s-", label="LAMMPS")
+            ax.axhspan(s["evmd"][0] - s["evmd"][1], s["evmd"][0] + s["evmd"][1], color="C1",
+                       alpha=0.3, label="evmd (hard disks)")
+            ax.set_xscale("log")
+            ax.set_xlabel("kn")
+            ax.set_title(s["point"], fontsize=8)
+            ax.legend(fontsize=7)
         fig.tight_layout()
         fig.savefig(out / "stiffness.png", dpi=120)
         plt.close(fig)
@@ -133,7 +132,7 @@ def plot(res, out: Path):
         fig.savefig(out / "mobility.png", dpi=120)
         plt.close(fig)
     if res.name == "front":
-        for tag, s in res.series.items():
+        for tag, s in res.series.get("fronts", {}).items():
             fig, axs = plt.subplots(1, 2, figsize=(9, 3.4))
             te, tl = s["tracks"]["evmd"][0], s["tracks"]["lammps"][0]
             for j, frac in enumerate((0.3, 0.6, 1.0)):

@@ -277,9 +277,9 @@ def test_front_speeds_of_a_synthetic_pulse():
 
 
 def test_temperature_case_pipeline(tmp_path):
-    """A tiny temperature case end to end: report.json has the documented layout and the
-    LAMMPS/evmd/target entries; markdown and plot are written; a dense point is skipped with
-    the reason."""
+    """A tiny temperature case end to end, one lattice and one compressed start state:
+    report.json has the documented layout and the LAMMPS/evmd/target entries; markdown and
+    plot are written."""
     from crosscheck.cases import TemperatureSpec, run_temperature
     from crosscheck import report
 
@@ -288,11 +288,13 @@ def test_temperature_case_pipeline(tmp_path):
     res = run_temperature(spec, tmp_path, seed=2, inputs=INPUTS, log=lambda m: None)
     path = report.write(res, tmp_path, "test", 2, True)
     data = json.loads(path.read_text())
-    row = data["temperature"]["T(eta=0.30,eps=0.9)"]
-    for code in ("evmd", "lammps", "target_eq7"):
-        assert len(row[code]) == 2 and all(np.isfinite(row[code]))
-    assert row["lammps"][0] > 0 and row["evmd"][0] > 0  # N = 60 for 1 time unit: no physics
-    assert "T(eta=0.80,eps=0.9)" in data["skipped"]
+    for key in ("T(eta=0.30,eps=0.9)", "T(eta=0.80,eps=0.9)"):
+        row = data["temperature"][key]
+        for code in ("evmd", "lammps", "target_eq7", "lammps_T_small", "evmd_T_big"):
+            assert len(row[code]) == 2 and all(np.isfinite(row[code])), (key, code)
+        assert row["lammps"][0] > 0 and row["evmd"][0] > 0  # N = 60 for 1 time unit: no physics
+    assert data["skipped"] == {}
+    assert data["provenance"]["seed"] == 2
     assert (tmp_path / "report.md").exists() and (tmp_path / "temperature.png").exists()
 
 
