@@ -59,6 +59,8 @@ def _seed(base, *keys):
 # ----------------------------------------------------------------------------- temperature
 @dataclass
 class TemperatureSpec:
+    """Stationary T at gamma = 1, T = 1 (Eq. 7 target), periodic box; times in [time]."""
+
     n: int = 2000
     etas: tuple = (0.3, 0.6, 0.8)
     eps: tuple = (0.7, 0.9)
@@ -99,7 +101,7 @@ def run_temperature(spec: TemperatureSpec, out: Path, seed: int = 1, nprocs=None
             st = equilibrated_state(cfg, _seed(seed, eta, eps), spec.equilibration, initial)
         except NeedsDenseState as exc:
             res.skipped[key] = str(exc)
-            log(f"[temperature] skip {key}: needs a compressed start state (issue 4)")
+            log(f"[temperature] skip {key}: no start state")
             continue
         t_eq, total = spec.relax, spec.relax + spec.measure
         ev = run_evmd(cfg, st, _seed(seed, eta, eps, 1), total, spec.sample_interval)
@@ -156,13 +158,17 @@ def run_temperature(spec: TemperatureSpec, out: Path, seed: int = 1, nprocs=None
 # ----------------------------------------------------------------------------- mobility
 @dataclass
 class MobilitySpec:
+    """Intruder mobility v/F at gamma = 1, periodic x, elastic walls in z; F [m_s R_s/time^2]."""
+
     n: int = 1000
     etas: tuple = (0.3, 0.6, 0.75)
     eps: float = 0.9
     friction: float = 1.0
     temperature: float = 1.0
-    force: float = 5.0
-    """linear regime: evmd gives mu(F=2) = mu(F=5) within error at eta = 0.3 (docs)"""
+    forces: tuple = (5.0, 10.0, 10.0)
+    """F per eta, in the linear regime (evmd: mu(F=2, 5, 10) agree at 0.3; mu(5, 10, 20) =
+    0.057, 0.058, 0.061 at 0.6; at 0.75 mu(10, 30, 100) = 0.013, 0.020, 0.028 rises, so
+    F = 10 is the largest force there that is near linear)"""
     replicas: int = 4
     equilibration: float = 10.0
     relax: float = 5.0
@@ -178,13 +184,15 @@ def run_mobility(spec: MobilitySpec, out: Path, seed: int = 1, nprocs=None, init
                  inputs=None, log=print) -> CaseResult:
     res = CaseResult("mobility", settings=spec.__dict__.copy())
     res.series["points"] = []
-    for eta in spec.etas:
-        key = f"mobility(eta={eta:.2f})"
+    if len(spec.forces) != len(spec.etas):
+        raise ValueError(f"MobilitySpec: {len(spec.forces)} forces for {len(spec.etas)} etas")
+    for eta, force in zip(spec.etas, spec.forces):
+        key = f"mobility(eta={eta:.2f},F={force:g})"
         cfg = evmd.Config.from_dict({
             "system": {"n": spec.n, "packing_fraction": eta, "boundary": "periodic-x"},
             "dynamics": {"restitution": spec.eps, "friction": spec.friction},
             "driving": {"temperature": spec.temperature},
-            "intruder": {"enabled": True, "force": spec.force}})
+            "intruder": {"enabled": True, "force": force}})
         est = {"evmd": [], "lammps": []}
         try:
             for r in range(spec.replicas):
@@ -196,7 +204,7 @@ def run_mobility(spec: MobilitySpec, out: Path, seed: int = 1, nprocs=None, init
                 law = KickLaw.from_simulation(evmd.Simulation(cfg, seed=0, state=st))
                 cm = ContactModel.from_rule(st.masses, st.radii, spec.eps,
                                             thermal_max_speed(spec.temperature, st.masses))
-                job = runner.LammpsJob(st, cm, friction=spec.friction, force=spec.force,
+                job = runner.LammpsJob(st, cm, friction=spec.friction, force=force,
                                        driving="kicks", kicks=law, seed=_seed(seed, eta, r, 2),
                                        sample_interval=spec.sample_interval)
                 lr = runner.run(job, total, out / "lammps" / f"mob_{eta:.2f}_r{r}", inputs=inputs)
@@ -207,21 +215,23 @@ def run_mobility(spec: MobilitySpec, out: Path, seed: int = 1, nprocs=None, init
                     f"{est['lammps'][-1].sem:.4f} ({lr.wall_seconds:.1f} s)")
         except NeedsDenseState as exc:
             res.skipped[key] = str(exc)
-            log(f"[mobility] skip {key}: needs a compressed start state (issue 4)")
+            log(f"[mobility] skip {key}: no start state")
             continue
         row = {}
         for code, lst in est.items():
             v = A.pooled(lst)
-            row[code] = [v.mean / spec.force, v.sem / spec.force]
+            row[code] = [v.mean / force, v.sem / force]
         row["free_mobility"] = [1.0 / (cfg.intruder.mass * spec.friction), 0.0]
         res.table[key] = row
-        res.series["points"].append({"eta": eta, **row})
+        res.series["points"].append({"eta": eta, "force": force, **row})
     return res
 
 
 # ----------------------------------------------------------------------------- front
 @dataclass
 class FrontSpec:
+    """Momentum front, gamma = 0, elastic walls all round, intruder at the left end."""
+
     n: int = 5000
     etas: tuple = (0.8, 0.65)
     """0.8 is the paper's (compressed start state); 0.65 from a lattice start"""
@@ -303,7 +313,7 @@ def run_front(spec: FrontSpec, out: Path, seed: int = 1, nprocs=None, initial=No
                     f" ({lr.wall_seconds:.1f} s)")
         except NeedsDenseState as exc:
             res.skipped[f"front({tag})"] = str(exc)
-            log(f"[front] skip {tag}: needs a compressed start state (issue 4)")
+            log(f"[front] skip {tag}: no start state")
             continue
         for k, name in ((0, "V_cm"), (1, "V_br")):
             res.table[f"{name}({tag})"] = {code: _pair(ensemble_mean(speeds[code][k]))

@@ -35,8 +35,8 @@ def run(case: str = typer.Argument(..., help=f"one of: {', '.join(CASES)}"),
         seed: int = typer.Option(1, help="root seed"),
         nprocs: Optional[int] = typer.Option(None, help="run the Langevin variants under "
                                              "mpiexec -n NPROCS (default: in-process)"),
-        initial: Optional[Path] = typer.Option(None, help="prepared dense start state "
-                                               "(issue 4) for packing fractions above 0.70"),
+        initial: Optional[Path] = typer.Option(None, help="prepared ensemble file from `evmd "
+                                               "prepare` (default: evmd builds start states)"),
         inputs: Optional[Path] = typer.Option(None, help="directory of the LAMMPS inputs "
                                               "(default: the repository's lammps_inputs/)"),
         overwrite: bool = typer.Option(False, help="replace an existing report in --out")):

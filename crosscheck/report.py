@@ -53,9 +53,11 @@ def markdown(res, command: str) -> str:
 
 
 def provenance(command: str, seed: int, quick: bool) -> dict:
+    from importlib.metadata import PackageNotFoundError, version
+
     try:
-        from lammps import __version__ as lammps_version
-    except Exception:  # noqa: BLE001 - report, not fail
+        lammps_version = version("lammps")  # the wheel's version, without loading LAMMPS
+    except PackageNotFoundError:
         lammps_version = None
     return {"command": command, "seed": seed, "quick": quick, "evmd_version": evmd.__version__,
             "lammps_version": lammps_version, "python": sys.version.split()[0],

@@ -1,13 +1,15 @@
 """Start states for the comparisons: evmd's own, equilibrated by evmd, then given to both codes.
 
-* eta up to evmd's lattice limit (0.70): ``evmd.Simulation(cfg, seed).state``.
-* boundary "walls": evmd's triangular lattice currently overlaps there (its rectangular wall
+* ``evmd.Simulation(cfg, seed).state``: random placement, melted lattice up to 0.70, and
+  Lubachevsky-Stillinger compression beyond (evmd.packing, issue 4); ``initial`` hands a
+  prepared ensemble file (`evmd prepare`) to evmd as ``[system] initial`` (replica r takes
+  ``member = r``).
+* boundary "walls" below 0.70: evmd's triangular lattice overlaps there (its rectangular wall
   variant checks the wrong neighbour distance), so if evmd's own start fails we place evmd's
   periodic-x lattice (evmd.packing.lattice_placement) in a box shortened by one big-disk
   diameter and shift it by one radius: no disk touches a wall or another disk.
-* denser states (issue 4, `evmd prepare`): pass ``initial`` (a prepared packing file); it is
-  handed to evmd as ``[system] initial`` and read by evmd, so those points run as soon as evmd
-  reads such files. Until then they raise NeedsDenseState and the cases report them as skipped.
+* if evmd cannot build a dense state (compression failed), NeedsDenseState: the cases report
+  the point as skipped with the reason.
 """
 
 from __future__ import annotations
@@ -52,8 +54,8 @@ def start_simulation(cfg, seed: int, initial=None, member: int = 0) -> "evmd.Sim
         eta = cfg.system.packing_fraction
         if "compress" in str(exc) and eta > 0.69:
             raise NeedsDenseState(
-                f"packing fraction {eta} needs a compressed start state (issue 4, `evmd "
-                f"prepare`); pass initial=FILE (CLI --initial) once one exists ({exc})") from None
+                f"packing fraction {eta}: evmd could not build a compressed start state; "
+                f"pass a prepared one (initial=FILE, CLI --initial) ({exc})") from None
         if cfg.system.boundary != "walls":
             raise
     rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(2)[0])

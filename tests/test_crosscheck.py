@@ -298,6 +298,21 @@ def test_temperature_case_pipeline(tmp_path):
     assert (tmp_path / "report.md").exists() and (tmp_path / "temperature.png").exists()
 
 
+def test_mobility_case_pipeline(tmp_path):
+    """A tiny mobility case end to end (one replica of 1 time unit: the layout and the sign of
+    the velocity are asserted, no physics); forces must match the packing fractions."""
+    from crosscheck.cases import MobilitySpec, run_mobility
+
+    spec = MobilitySpec(n=60, etas=(0.3,), forces=(5.0,), replicas=1, equilibration=0.5,
+                        relax=0.2, measure=1.0)
+    res = run_mobility(spec, tmp_path, seed=3, inputs=INPUTS, log=lambda m: None)
+    row = res.table["mobility(eta=0.30,F=5)"]
+    assert row["free_mobility"] == [0.25, 0.0]
+    assert row["evmd"][0] > 0 and row["lammps"][0] > 0
+    with pytest.raises(ValueError, match="forces"):
+        run_mobility(MobilitySpec(forces=(1.0,)), tmp_path, inputs=INPUTS)
+
+
 def test_cli_errors_are_one_line(tmp_path):
     from crosscheck.cli import main
 
