@@ -110,11 +110,12 @@ def run_temperature(spec: TemperatureSpec, out: Path, seed: int = 1, nprocs=None
         _cost(res, key, "evmd", total, ev.wall_seconds, st.n)
         sim = evmd.Simulation(cfg, seed=0, state=st)
         law = KickLaw.from_simulation(sim)
-        kns = spec.stiffness_kn if (eta, eps) == stiff else (None,)
+        v_max = thermal_max_speed(spec.temperature, st.masses)
+        rule_kn = ContactModel.from_rule(st.masses, st.radii, eps, v_max).kn
+        kns = sorted(set(spec.stiffness_kn) | {rule_kn}) if (eta, eps) == stiff else [rule_kn]
         conv = []
         for kn in kns:
-            cm = ContactModel.from_rule(st.masses, st.radii, eps,
-                                        thermal_max_speed(spec.temperature, st.masses), kn=kn)
+            cm = ContactModel.from_rule(st.masses, st.radii, eps, v_max, kn=kn)
             job = runner.LammpsJob(st, cm, friction=spec.friction, driving="kicks", kicks=law,
                                    seed=_seed(seed, eta, eps, 2), sample_interval=spec.sample_interval)
             lr = runner.run(job, total, out / "lammps" / f"T_{eta:.2f}_{eps:.1f}_kn{cm.kn:.0e}",
@@ -124,7 +125,7 @@ def run_temperature(spec: TemperatureSpec, out: Path, seed: int = 1, nprocs=None
             conv.append({"kn": cm.kn, "dt": cm.dt, "value": _pair(est)})
             log(f"[temperature] {key} kn={cm.kn:.0e}: lammps T = {est.mean:.4f} +- {est.sem:.4f}"
                 f" ({lr.wall_seconds:.1f} s)")
-            if kn is None or cm.kn == 1e6:
+            if cm.kn == rule_kn:  # the table's LAMMPS column is the rule's stiffness
                 row["lammps"] = _pair(est)
                 row["lammps_kn"] = cm.kn
                 for sp in ("small", "big"):
@@ -306,7 +307,7 @@ def run_front(spec: FrontSpec, out: Path, seed: int = 1, nprocs=None, initial=No
                     tracks[code].append(tr)
                 if r == 0 and eta == spec.etas[0] and spec.stiffness_factors:
                     res.series["stiffness"] = _front_stiffness(
-                        spec, tag, job, win, lx, tr_e, out, inputs, log)
+                        spec, tag, job, win, lx, tr_e, tr_l, out, inputs, log)
                 log(f"[front] {tag} replica {r}: window {win[0]:.2f}-{win[1]:.2f}, kn {cm.kn:.0e},"
                     f" V_cm evmd {speeds['evmd'][0][-1]:.2f} lammps {speeds['lammps'][0][-1]:.2f};"
                     f" V_br evmd {speeds['evmd'][1][-1]:.2f} lammps {speeds['lammps'][1][-1]:.2f}"
@@ -324,22 +325,27 @@ def run_front(spec: FrontSpec, out: Path, seed: int = 1, nprocs=None, initial=No
     return res
 
 
-def _front_stiffness(spec, tag, job, win, lx, tr_e, out, inputs, log):
-    """V_cm and V_br of one replica for kn = factor x the rule's kn (same start, same kicks)."""
+def _front_stiffness(spec, tag, job, win, lx, tr_e, tr_l, out, inputs, log):
+    """V_cm and V_br of one replica for kn = factor x the rule's kn (same start, same kicks;
+    factor 1 is the replica's own run tr_l)."""
     ev_c, ev_b = A.front_speeds(tr_e, win)
     runs = {"V_cm": [], "V_br": []}
     for f in spec.stiffness_factors:
         c0 = job.contact
         cm = ContactModel.from_rule(job.state.masses, job.state.radii, c0.eps, c0.v_max,
                                     kn=c0.kn * f)
-        lr = runner.run(replace(job, contact=cm), win[1] + spec.frame_interval,
-                        out / "lammps" / f"front_{tag}_kn{cm.kn:.0e}", inputs=inputs)
-        tr = A.track_front(read_frames(lr.dump, cm.dt, job.state.time), lx, spec.bins)
+        if f == 1.0:
+            tr, wall = tr_l, float("nan")
+        else:
+            lr = runner.run(replace(job, contact=cm), win[1] + spec.frame_interval,
+                            out / "lammps" / f"front_{tag}_kn{cm.kn:.0e}", inputs=inputs)
+            tr = A.track_front(read_frames(lr.dump, cm.dt, job.state.time), lx, spec.bins)
+            wall = lr.wall_seconds
         vc, vb = A.front_speeds(tr, win)
         runs["V_cm"].append({"kn": cm.kn, "dt": cm.dt, "value": _pair(vc)})
         runs["V_br"].append({"kn": cm.kn, "dt": cm.dt, "value": _pair(vb)})
         log(f"[front] {tag} stiffness kn={cm.kn:.0e}: V_cm {vc.mean:.2f}, V_br {vb.mean:.2f} "
-            f"(evmd {ev_c.mean:.2f}, {ev_b.mean:.2f}; {lr.wall_seconds:.1f} s)")
+            f"(evmd {ev_c.mean:.2f}, {ev_b.mean:.2f}; {wall:.1f} s)")
     return [{"point": f"V_cm({tag}), replica 0", "evmd": _pair(ev_c), "runs": runs["V_cm"]},
             {"point": f"V_br({tag}), replica 0", "evmd": _pair(ev_b), "runs": runs["V_br"]}]
 
