@@ -329,13 +329,23 @@ def test_cli_errors_are_one_line(tmp_path):
 @pytest.mark.validation
 @pytest.mark.parametrize("case", ["temperature", "mobility", "front"])
 def test_full_case_agrees(tmp_path, case):
-    """Full comparison: LAMMPS and evmd agree within 3 combined standard errors for every
-    observable that both measured (the stiffness criterion of docs/crosscheck.md)."""
+    """Full comparison (docs/crosscheck.md): LAMMPS at the rule's kn and evmd agree within 3
+    combined standard errors (temperature: up to eta = 0.6, where the softness is invisible;
+    mobility and front: every point); every stiffness series approaches evmd, with |LAMMPS -
+    evmd| at the largest kn below its value at the smallest and within 2 standard errors."""
     from crosscheck.cases import RUNNERS
 
     spec_cls, fn = RUNNERS[case]
     res = fn(spec_cls(), tmp_path, seed=1, inputs=INPUTS, log=lambda m: None)
-    assert res.table
+    assert res.table and not res.skipped
     for key, row in res.table.items():
+        if case == "temperature" and "eta=0.80" in key:
+            continue
         (e, se), (l, sl) = row["evmd"], row["lammps"]
         assert abs(e - l) < 3 * math.hypot(se, sl), (key, row)
+    for series in res.series.get("stiffness", []):
+        e, se = series["evmd"]
+        runs = sorted(series["runs"], key=lambda r: r["kn"])
+        first, last = (abs(r["value"][0] - e) for r in (runs[0], runs[-1]))
+        assert last <= first, series
+        assert last < 2 * math.hypot(runs[-1]["value"][1], se), series
