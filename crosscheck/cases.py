@@ -132,7 +132,8 @@ def run_temperature(spec: TemperatureSpec, out: Path, seed: int = 1, nprocs=None
                     row[f"lammps_T_{sp}"] = _pair(A.stationary_mean(
                         lr.observables, f"temperature_{sp}", t_eq))
         if len(conv) > 1:
-            res.series["stiffness"] = [{"point": key, "evmd": row["evmd"], "runs": conv}]
+            res.series["stiffness"] = [{"point": key, "observable": key, "evmd": row["evmd"],
+                                        "runs": conv}]
         if spec.langevin:
             cm = ContactModel.from_rule(st.masses, st.radii, eps,
                                         thermal_max_speed(spec.temperature, st.masses))
@@ -346,8 +347,8 @@ def _front_stiffness(spec, tag, job, win, lx, tr_e, tr_l, out, inputs, log):
         runs["V_br"].append({"kn": cm.kn, "dt": cm.dt, "value": _pair(vb)})
         log(f"[front] {tag} stiffness kn={cm.kn:.0e}: V_cm {vc.mean:.2f}, V_br {vb.mean:.2f} "
             f"(evmd {ev_c.mean:.2f}, {ev_b.mean:.2f}; {wall:.1f} s)")
-    return [{"point": f"V_cm({tag}), replica 0", "evmd": _pair(ev_c), "runs": runs["V_cm"]},
-            {"point": f"V_br({tag}), replica 0", "evmd": _pair(ev_b), "runs": runs["V_br"]}]
+    return [{"point": f"V_{v}({tag}), replica 0", "observable": f"V_{v}({tag})",
+             "evmd": _pair(ev), "runs": runs[f"V_{v}"]} for v, ev in (("cm", ev_c), ("br", ev_b))]
 
 
 RUNNERS = {"temperature": (TemperatureSpec, run_temperature),

@@ -346,6 +346,12 @@ def test_full_case_agrees(tmp_path, case):
     for series in res.series.get("stiffness", []):
         e, se = series["evmd"]
         runs = sorted(series["runs"], key=lambda r: r["kn"])
+        if case == "front":
+            # one replica per kn: its scatter is the replica spread, not the fit error
+            row = res.table[series["observable"]]
+            sig = math.hypot(row["evmd"][1], row["lammps"][1])
+            assert all(abs(r["value"][0] - e) < 3 * sig for r in runs), series
+            continue
         first, last = (abs(r["value"][0] - e) for r in (runs[0], runs[-1]))
         assert last <= first, series
         assert last < 2 * math.hypot(runs[-1]["value"][1], se), series
