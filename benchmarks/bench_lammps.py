@@ -57,7 +57,7 @@ def main():
             for name, kw, nprocs in variants:
                 job = runner.LammpsJob(st, cm, friction=1.0, sample_interval=1.0, **kw)
                 t0 = time.perf_counter()
-                res = runner.run(job, a.duration, Path(tmp) / f"{eta}_{name[:12]}",
+                res = runner.run(job, a.duration, Path(tmp) / f"{eta}_{len(name)}_{nprocs}",
                                  nprocs=nprocs)
                 wall = time.perf_counter() - t0
                 rate = res.steps * st.n / wall / 1e6

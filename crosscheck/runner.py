@@ -145,8 +145,12 @@ def run(job: LammpsJob, duration: float, workdir, nprocs: int | None = None,
     """Run ``job`` for ``duration`` [time] in ``workdir``; nprocs=None: in-process (serial,
     kicks possible), nprocs=K: ``mpiexec -n K`` on the wheel's binary."""
     workdir = Path(workdir).resolve()
-    workdir.mkdir(parents=True, exist_ok=True)
     inputs = (Path(inputs) if inputs is not None else lammps_env.input_dir()).resolve()
+    for p in (workdir, inputs):
+        if any(c.isspace() for c in str(p)):
+            raise ValueError(f"path {str(p)!r} contains whitespace, which LAMMPS variables "
+                             f"cannot carry; use another directory")
+    workdir.mkdir(parents=True, exist_ok=True)
     for name in ("obs.txt", "traj.dump", "profile.txt"):
         (workdir / name).unlink(missing_ok=True)
     write_data(job.state, workdir / "start.data")

@@ -194,7 +194,7 @@ def test_inprocess_and_mpiexec_paths_agree(tmp_path):
     assert a.observables["temperature"][n - 1] < 0.2 * a.observables["temperature"][0]
 
 
-def test_kicks_refused_under_mpiexec(tmp_path):
+def test_bad_runs_are_refused(tmp_path):
     st = _small_state()
     law = KickLaw("single", 1.0, 0.5, 1.0, np.ones(st.n, bool))
     job = runner.LammpsJob(st, _fixed_contact(1e-4), friction=1.0, driving="kicks", kicks=law)
@@ -202,6 +202,8 @@ def test_kicks_refused_under_mpiexec(tmp_path):
         _run(job, 0.01, tmp_path, nprocs=2)
     with pytest.raises(ValueError, match="langevin"):
         runner.LammpsJob(st, _fixed_contact(1e-4), driving="langevin")
+    with pytest.raises(ValueError, match="whitespace"):
+        _run(runner.LammpsJob(st, _fixed_contact(1e-4)), 0.01, tmp_path / "a b")
 
 
 # ----------------------------------------------------------------------------- driving
