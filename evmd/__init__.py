@@ -7,6 +7,7 @@ R_s = 1 (small-disk radius), m_s = 1 (small-disk mass), k_B T = 1 at the referen
     sim = evmd.Simulation({"system": {"n": 1000, "packing_fraction": 0.5}}, seed=7)
     sim.run(duration=10.0)
     evmd.run({"run": {"duration": 5}}, "out/")   # the CLI's `evmd run` as a function
+    evmd.resume("out/", until=10.0)               # `evmd resume`: continue or extend, bitwise
 """
 
 __version__ = "0.1.0"
@@ -15,13 +16,13 @@ from . import analysis, theory  # noqa: E402
 from .config import Config, ConfigError, load_config  # noqa: E402
 from .io import RunData, RunFileError  # noqa: E402
 from .observables import ObservableRecorder  # noqa: E402
-from .runner import RunExistsError, run  # noqa: E402
+from .runner import RunExistsError, resume, run  # noqa: E402
 from .simulation import Simulation, SimulationError  # noqa: E402
 from .state import Box, State  # noqa: E402
 from .summary import summarize  # noqa: E402
 
 __all__ = [
     "Box", "Config", "ConfigError", "ObservableRecorder", "RunData", "RunExistsError",
-    "RunFileError", "Simulation", "SimulationError", "State", "analysis", "load_config", "run",
+    "RunFileError", "Simulation", "SimulationError", "State", "analysis", "load_config", "resume", "run",
     "summarize", "theory",
 ]

@@ -1,4 +1,5 @@
-"""Command line: `evmd run`, `evmd summary` (and the commands other modules add).
+"""Command line: `evmd run`, `evmd resume`, `evmd summary`, `evmd plot`, `evmd export` (and the
+commands other modules add).
 
 Every user error (bad config value, unknown key, existing output, unreadable file, a run that
 stops because the dynamics went wrong) ends with one line on stderr and exit status 2; no
@@ -16,7 +17,7 @@ import typer
 
 from .config import ConfigError, Config, load_config
 from .io import RunData, RunFileError
-from .runner import RunExistsError, run as run_config
+from .runner import RunExistsError, resume as resume_run, run as run_config
 from .simulation import SimulationError
 from .summary import format_table, summarize
 
@@ -37,15 +38,15 @@ def run(config: Optional[Path] = typer.Argument(None, help="TOML config; omitted
         seed: Optional[int] = typer.Option(None, help="root seed (default: run.seed)"),
         overwrite: bool = typer.Option(False, help="replace a run already in --out"),
         quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress output"),
-        summary: bool = typer.Option(True, help="print the summary table at the end")):
+        summary: bool = typer.Option(True, help="print the summary table at the end"),
+        progress_every: float = typer.Option(30.0, help="seconds between status lines when "
+                                                        "stderr is not a terminal")):
     """Run a simulation and write OUT/run.h5."""
-    try:
+    def job():
         cfg = load_config(config) if config is not None else Config()
-        path = run_config(cfg, out, seed=seed, overwrite=overwrite, quiet=quiet)
-        if summary:
-            typer.echo(format_table(summarize(RunData(path))))
-    except USER_ERRORS as exc:
-        _fail(exc)
+        return run_config(cfg, out, seed=seed, overwrite=overwrite, quiet=quiet,
+                          progress_interval=progress_every)
+    _simulate(job, out, summary)
 
 
 @app.command("summary")
@@ -70,6 +71,64 @@ def config_cmd(config: Optional[Path] = typer.Argument(None, help="TOML config t
     except USER_ERRORS as exc:
         _fail(exc)
     typer.echo(json.dumps(cfg.to_dict(), indent=2))
+
+
+def _simulate(job, run_dir, summary: bool) -> None:
+    """Run ``job()`` (returns the run file), print the summary; user errors and Ctrl-C end
+    with one line (the run directory then holds the last checkpoint)."""
+    try:
+        path = job()
+        if summary:
+            typer.echo(format_table(summarize(RunData(path))))
+    except USER_ERRORS as exc:
+        _fail(exc)
+    except KeyboardInterrupt:
+        typer.echo(f"evmd: interrupted; {run_dir}/run.h5 holds the last checkpoint; continue "
+                   f"with `evmd resume {run_dir}`", err=True)
+        raise typer.Exit(130)
+
+
+@app.command("resume")
+def resume_cmd(run_dir: Path = typer.Argument(..., help="run directory"),
+               until: Optional[float] = typer.Option(None, help="end time [time] (default: the "
+                                                                 "run's own end; larger: extend)"),
+               quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress output"),
+               summary: bool = typer.Option(True, help="print the summary table at the end"),
+               progress_every: float = typer.Option(30.0, help="seconds between status lines "
+                                                               "when stderr is not a terminal")):
+    """Continue a run from its last checkpoint (bitwise the uninterrupted run)."""
+    _simulate(lambda: resume_run(run_dir, until=until, quiet=quiet,
+                                 progress_interval=progress_every), run_dir, summary)
+
+
+@app.command("plot")
+def plot_cmd(run_dir: Path = typer.Argument(..., help="run directory (or run.h5)"),
+             out: Optional[Path] = typer.Option(None, "--out", "-o",
+                                                help="directory for the PNGs (default DIR/plots)")):
+    """Write PNG figures of temperature, momentum and intruder motion against time."""
+    from .plotting import plot_run
+    try:
+        for p in plot_run(run_dir, out):
+            typer.echo(str(p))
+    except USER_ERRORS as exc:
+        _fail(exc)
+
+
+@app.command("export")
+def export_cmd(run_dir: Path = typer.Argument(..., help="run directory (or run.h5)"),
+               to: str = typer.Option("lammps-dump", "--to", help="format: lammps-dump"),
+               out: Optional[Path] = typer.Option(None, "--out", "-o", help="output file"),
+               unwrapped: bool = typer.Option(False, help="write unwrapped xu yu zu instead of "
+                                                          "wrapped x y z with images ix iy iz")):
+    """Export the trajectory (or the final state) for OVITO, VMD, MDAnalysis."""
+    from .export import FORMATS, lammps_dump
+    try:
+        if to not in FORMATS:
+            raise ConfigError(f"--to = {to!r} is not allowed; allowed: {' | '.join(FORMATS)}")
+        path, n = lammps_dump(run_dir, out, unwrapped=unwrapped)
+    except USER_ERRORS as exc:
+        _fail(exc)
+    typer.echo(f"{path}: {n} frame(s)")
 
 
 def main(argv=None):

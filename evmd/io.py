@@ -1,30 +1,45 @@
-"""HDF5 output of a run: ``DIR/run.h5``.
+"""HDF5 output of a run: ``DIR/run.h5`` (and ``DIR/trajectory/`` with trajectory frames).
 
-Layout
-------
+Layout of run.h5
+----------------
 / (attrs)            format = "evmd-run", version, config (JSON of the resolved config), seed,
                      derived (JSON: box, omega_E, p_dr, cells ...), created, complete (bool),
-                     wall_seconds, counters (JSON), start_method
+                     time (simulated time the file reaches) [time], target (end time of the
+                     run) [time], wall_seconds, counters (JSON), start_method
 /observables/<name>  1-D float64, one entry per sample (see evmd.observables)
-/final_state/        positions, velocities, radii, masses, species, image (float64/int64),
+/checkpoint/         everything needed to continue the run bitwise (see evmd.checkpoint)
+/final_state/        (complete runs) positions, velocities, radii, masses, species, image,
                      attrs time, lx, lz, boundary
+/h5md, /particles/   (with output.trajectory_interval > 0) H5MD trajectory, see evmd.trajectory
+
+Why the file is only ever replaced, never modified: HDF5 files written in place can be left
+unreadable by a process killed mid-write (the library's metadata cache is in memory). So the
+observables live in memory during a run and at every checkpoint a complete new run.h5 --
+observables, checkpoint and the trajectory's index -- is written next to the old one, fsynced
+and renamed over it (evmd.checkpoint.atomic_h5). At any moment run.h5 is a complete file
+whose observables end exactly at its checkpoint; resuming continues from there and appends,
+so nothing has to be cut back in the file itself. The cost per checkpoint is writing the
+state (~0.26 kB per particle) and the observables so far (~0.2 kB per sample); trajectory
+frames are written once, to segment files.
 """
 
 from __future__ import annotations
 
 import datetime
 import json
-import time as _time
 from pathlib import Path
 
 import h5py
 import numpy as np
 
 from . import __version__
+from .checkpoint import CheckpointError, atomic_h5, read_checkpoint, write_checkpoint
 from .config import Config, ConfigError
+from .observables import sample
 from .state import Box, State
 
 FORMAT = "evmd-run"
+STATE_FORMAT = "evmd-state"
 RUN_FILE = "run.h5"
 
 
@@ -36,59 +51,101 @@ def _json(obj):
     return json.dumps(obj, sort_keys=True, default=float)
 
 
-class RunWriter:
-    """Writes observables as they are sampled (``on_sample``) and the final state at the end.
-    Data are flushed to disk at least every ``flush_seconds`` of wall time."""
+def _now():
+    return datetime.datetime.now(datetime.timezone.utc).isoformat()
 
-    def __init__(self, path: str | Path, sim, flush_seconds: float = 10.0):
-        self.path = Path(path)
-        self.sim = sim
-        self.flush_seconds = flush_seconds
-        self._last_flush = _time.monotonic()
-        self.h5 = h5py.File(self.path, "w")
-        a = self.h5.attrs
-        a["format"] = FORMAT
-        a["version"] = __version__
-        a["config"] = sim.config.to_json()
-        a["seed"] = sim.seed
-        a["derived"] = _json(sim.derived.to_dict())
-        a["created"] = datetime.datetime.now(datetime.timezone.utc).isoformat()
-        a["complete"] = False
-        a["start_method"] = sim.start_meta.get("start", "given")
-        self.obs = self.h5.create_group("observables")
-        self.h5.flush()
 
-    def on_sample(self, rec: dict):
+class ObservableLog:
+    """Operation: sample the observables (evmd.observables.sample) every ``interval`` [time]
+    into growable float64 columns. ``arrays``: columns to continue from (a resumed run).
+    ``on_sample``: callables ``(sim, log)`` run after each sample (the checkpoint trigger)."""
+
+    def __init__(self, interval: float, arrays: dict | None = None, on_sample=()):
+        self.interval = float(interval)
+        self.on_sample = list(on_sample)
+        self._cols = {}
+        self._n = 0
+        if arrays:
+            lengths = {len(v) for v in arrays.values()}
+            if len(lengths) != 1:
+                raise RunFileError(f"observables have different lengths {sorted(lengths)}")
+            self._n = lengths.pop()
+            for k, v in arrays.items():
+                self._cols[k] = np.array(v, dtype=np.float64)
+
+    @property
+    def n(self) -> int:
+        """Number of samples so far."""
+        return self._n
+
+    def __call__(self, sim):
+        rec = sample(sim)
+        if self._n == 0 and not self._cols:
+            self._cols = {k: np.empty(64) for k in rec}
+        if rec.keys() != self._cols.keys():
+            raise RuntimeError(f"sampled fields changed: {sorted(rec)} vs {sorted(self._cols)}")
         for k, v in rec.items():
-            if k not in self.obs:
-                self.obs.create_dataset(k, shape=(0,), maxshape=(None,), dtype="f8",
-                                        chunks=(1024,))
-            ds = self.obs[k]
-            n = ds.shape[0]
-            ds.resize((n + 1,))
-            ds[n] = v
-        now = _time.monotonic()
-        if now - self._last_flush > self.flush_seconds:
-            self.flush()
-            self._last_flush = now
+            col = self._cols[k]
+            if self._n == len(col):
+                col = self._cols[k] = np.concatenate([col, np.empty(max(64, len(col)))])
+            col[self._n] = v
+        self._n += 1
+        for cb in self.on_sample:
+            cb(sim, self)
 
-    def flush(self):
-        self.h5.attrs["counters"] = _json(self.sim.counters)
-        self.h5.attrs["wall_seconds"] = self.sim.wall_seconds
-        self.h5.flush()
+    def arrays(self) -> dict:
+        return {k: v[:self._n] for k, v in self._cols.items()}
 
-    def close(self, complete=True):
-        if self.h5 is None:
-            return
-        st = self.sim.state
-        if "final_state" in self.h5:
-            del self.h5["final_state"]
-        g = self.h5.create_group("final_state")
-        write_state(g, st)
-        self.h5.attrs["complete"] = bool(complete)
-        self.flush()
-        self.h5.close()
-        self.h5 = None
+
+class RunFile:
+    """Writer of ``DIR/run.h5``: each ``write`` replaces the file atomically by a complete one
+    holding the observables so far, a checkpoint and (with a trajectory) its H5MD index."""
+
+    def __init__(self, out_dir, target: float, created: str | None = None,
+                 start_method: str = "given", start_time: float = 0.0, history=()):
+        self.dir = Path(out_dir)
+        self.path = self.dir / RUN_FILE
+        self.target = float(target)
+        self.start_time = float(start_time)
+        self.created = created or _now()
+        self.start_method = start_method
+        self.history = list(history)
+        self.writes = 0
+
+    def write(self, sim, log: ObservableLog, traj=None, running=None, complete=False):
+        """Checkpoint ``sim`` (see Simulation.checkpoint for ``running``) into a new run.h5."""
+        segments = traj.seal() if traj is not None else []
+        ckpt = sim.checkpoint(running=running)
+        extra = {"n_samples": log.n, "n_frames": traj.n_frames if traj is not None else 0,
+                 "segments": segments, "target": self.target, "start_time": self.start_time,
+                 "history": self.history}
+        with atomic_h5(self.path) as h5:
+            a = h5.attrs
+            a["format"] = FORMAT
+            a["version"] = __version__
+            a["config"] = sim.config.to_json()
+            a["seed"] = sim.seed
+            a["derived"] = _json(sim.derived.to_dict())
+            a["created"] = self.created
+            a["written"] = _now()
+            a["complete"] = bool(complete)
+            a["time"] = sim.time
+            a["target"] = self.target
+            a["start_method"] = self.start_method
+            a["history"] = _json(self.history)
+            a["counters"] = _json(sim.counters)
+            a["wall_seconds"] = sim.wall_seconds
+            obs = h5.create_group("observables")
+            for k, v in log.arrays().items():
+                obs.create_dataset(k, data=v)
+            write_checkpoint(h5.create_group("checkpoint"), ckpt, extra)
+            if traj is not None:
+                traj.write_h5md(h5, sim)
+            if complete:
+                write_state(h5.create_group("final_state"), sim.state)
+        if traj is not None:
+            traj.drop_unreferenced()
+        self.writes += 1
 
 
 def write_state(group, st: State):
@@ -109,13 +166,71 @@ def read_state(group) -> State:
                  float(group.attrs["time"]))
 
 
+def write_states(path, states) -> Path:
+    """Write start states (an ensemble) to an ``evmd-state`` file: /states/<member>/ in the
+    write_state layout; ``[system] initial`` (with ``member``) reads it."""
+    path = Path(path)
+    with atomic_h5(path) as h5:
+        h5.attrs["format"] = STATE_FORMAT
+        h5.attrs["version"] = __version__
+        for k, st in enumerate(states):
+            write_state(h5.create_group(f"states/{k}"), st)
+    return path
+
+
+def run_path(path) -> Path:
+    """``DIR/run.h5`` for a run directory, the path itself for a file."""
+    p = Path(path)
+    return p / RUN_FILE if p.is_dir() else p
+
+
+def read_start_state(path, member: int = 0) -> State:
+    """The start state named by ``[system] initial``: member ``member`` of an evmd-state file,
+    or the final state of a complete evmd run (member 0). Raises RunFileError."""
+    p = run_path(path)
+    if not p.exists():
+        raise RunFileError(f"system.initial = {str(path)!r}: file does not exist")
+    try:
+        with h5py.File(p, "r") as h5:
+            fmt = h5.attrs.get("format")
+            if fmt == FORMAT:
+                if "final_state" not in h5:
+                    raise RunFileError(f"system.initial = {str(p)!r} is a run that has not "
+                                       f"finished (no final state)")
+                key = "final_state"
+                if member != 0:
+                    raise RunFileError(f"system.member = {member}: a run file holds one state "
+                                       f"(member 0)")
+            elif fmt == STATE_FORMAT:
+                n = len(h5["states"]) if "states" in h5 else 0
+                key = f"states/{member}"
+                if key not in h5:
+                    raise RunFileError(f"system.member = {member} is not in {p} "
+                                       f"(allowed: 0 <= member < {n})")
+            else:
+                raise RunFileError(f"system.initial = {str(p)!r} is not an evmd state or run "
+                                   f"file (format attribute {fmt!r})")
+            state = read_state(h5[key])
+    except RunFileError:
+        raise
+    except (OSError, KeyError, ValueError) as exc:
+        raise RunFileError(f"system.initial = {str(p)!r} cannot be read ({exc}); truncated or "
+                           f"not an evmd file?") from None
+    state.meta["start"] = f"file:{p}#{member}"
+    return state
+
+
+def _open_error(p, exc):
+    return RunFileError(f"{p} cannot be read as an evmd run ({exc}); the file is truncated "
+                        f"or not HDF5")
+
+
 class RunData:
-    """A run read back from ``DIR/run.h5`` (or a path to the file)."""
+    """A run read back from ``DIR/run.h5`` (or a path to the file). Works on runs in progress
+    too (their data end at the last checkpoint; ``complete`` is False)."""
 
     def __init__(self, path: str | Path):
-        p = Path(path)
-        if p.is_dir():
-            p = p / RUN_FILE
+        p = run_path(path)
         if not p.exists():
             raise RunFileError(f"{p} does not exist")
         try:
@@ -126,10 +241,13 @@ class RunData:
                 self.attrs = dict(h5.attrs)
                 self.observables = {k: h5["observables"][k][()] for k in h5["observables"]}
                 self.final_state = read_state(h5["final_state"]) if "final_state" in h5 else None
+                self.has_checkpoint = "checkpoint" in h5
+                self.n_frames = (h5["particles/all/position/value"].shape[0]
+                                 if "particles/all/position/value" in h5 else 0)
         except RunFileError:
             raise
         except (OSError, KeyError) as exc:
-            raise RunFileError(f"{p} cannot be read as an evmd run ({exc})") from None
+            raise _open_error(p, exc) from None
         self.path = p
         try:
             self.config = Config.from_dict(json.loads(self.attrs["config"]))
@@ -139,3 +257,23 @@ class RunData:
         self.counters = json.loads(self.attrs.get("counters", "{}"))
         self.wall_seconds = float(self.attrs.get("wall_seconds", np.nan))
         self.complete = bool(self.attrs.get("complete", False))
+        self.time = float(self.attrs.get("time", np.nan))
+        self.target = float(self.attrs.get("target", np.nan))
+
+
+def read_resume_point(path) -> tuple[dict, dict, RunData]:
+    """(checkpoint dict, observables at the checkpoint, RunData) of ``DIR/run.h5``."""
+    run = RunData(path)
+    if not run.has_checkpoint:
+        raise RunFileError(f"{run.path} holds no checkpoint; it cannot be resumed")
+    try:
+        with h5py.File(run.path, "r") as h5:
+            ckpt = read_checkpoint(h5["checkpoint"])
+    except CheckpointError as exc:
+        raise RunFileError(str(exc)) from None
+    except OSError as exc:
+        raise _open_error(run.path, exc) from None
+    n = ckpt["extra"]["n_samples"]
+    if any(len(v) != n for v in run.observables.values()):
+        raise RunFileError(f"{run.path}: observables do not end at the checkpoint's sample {n}")
+    return ckpt, run.observables, run

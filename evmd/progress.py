@@ -1,14 +1,36 @@
 """Progress reporting for long runs: a rich progress bar on a terminal, plain status lines
-(one per ``interval`` seconds) otherwise, nothing when quiet."""
+(one per ``interval`` seconds, plus a last one) otherwise, nothing when quiet.
+
+The reporter is the ``progress`` callable of ``Simulation.run``, which calls it after every
+return of the event loop: at each stop and at least every 2^21 events inside an epoch. Inside
+an epoch ``sim.time`` is still the epoch's start, so the reporter reads the simulated time
+reached from the event calendar (the time of the next pending event) instead.
+"""
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 
+from .kernels.dynamics import t_of_s_np
+from .kernels.layout import C_EVENTS
+
+
+def simulated_time(sim) -> float:
+    """Simulated time reached by a running simulation [time] (inside an epoch: the time of
+    the next pending event, which the loop has not passed yet)."""
+    s_next = float(sim.w.tkey[1])  # calendar root: earliest pending event, rescaled time
+    if not math.isfinite(s_next) or s_next <= 0.0:
+        return sim.time
+    dt = float(t_of_s_np(s_next, sim.prm.gamma))
+    t = sim.time + dt if math.isfinite(dt) else sim.time
+    return min(t, sim._next_operation_time())  # the epoch ends at the next operation at latest
+
 
 class ProgressReporter:
-    """Callable ``(sim, events_in_call)`` for ``Simulation.run(progress=...)``."""
+    """Callable ``(sim, events_in_call)`` for ``Simulation.run(progress=...)``; use as a
+    context manager around the run."""
 
     def __init__(self, t_start: float, t_end: float, quiet: bool = False, interval: float = 30.0,
                  stream=None):
@@ -20,45 +42,63 @@ class ProgressReporter:
         self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
         self._bar = None
         self._task = None
-        self._last = 0.0
+        self._last = -math.inf
         self._t0 = time.monotonic()
         self._ev0 = None
+        self._seen = None
 
     def __enter__(self):
         if not self.quiet and self.tty:
-            from rich.progress import (BarColumn, Progress, TextColumn, TimeRemainingColumn)
             from rich.console import Console
+            from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
             self._bar = Progress(TextColumn("t = {task.fields[t]:.4g}"), BarColumn(),
                                  TextColumn("{task.percentage:>5.1f}%"),
                                  TextColumn("{task.fields[rate]} events/s"),
                                  TimeRemainingColumn(), console=Console(file=self.stream))
             self._bar.__enter__()
-            self._task = self._bar.add_task("run", total=self.t_end - self.t_start,
+            self._task = self._bar.add_task("run", total=max(self.t_end - self.t_start, 1e-300),
                                             t=self.t_start, rate="-")
         return self
 
     def __exit__(self, *exc):
         if self._bar is not None:
+            if self._seen is not None:  # updates are throttled: show where the run ended
+                t, _, rate, _ = self._seen
+                self._bar.update(self._task, completed=t - self.t_start, t=t, rate=f"{rate:.3g}")
             self._bar.__exit__(*exc)
+        elif not self.quiet and self._seen is not None and exc[0] is None:
+            self._line(*self._seen, final=True)
         return False
+
+    def _rate(self, events, now):
+        if self._ev0 is None:
+            self._ev0 = (events, now)
+        return (events - self._ev0[0]) / max(now - self._ev0[1], 1e-9)
 
     def __call__(self, sim, n_done=0):
         if self.quiet:
             return
         now = time.monotonic()
-        events = sim.w.counters[0]
-        if self._ev0 is None:
-            self._ev0 = (events, now)
-        rate = (events - self._ev0[0]) / max(now - self._ev0[1], 1e-9)
+        events = int(sim.w.counters[C_EVENTS])
+        t = min(simulated_time(sim), self.t_end)
+        rate = self._rate(events, now)
+        self._seen = (t, events, rate, now)
         if self._bar is not None:
             if now - self._last > 0.2:
-                self._bar.update(self._task, completed=sim.time - self.t_start, t=sim.time,
-                                 rate=f"{rate:.3g}")
+                self._bar.update(self._task, completed=t - self.t_start, t=t, rate=f"{rate:.3g}")
                 self._last = now
-        elif now - self._last > self.interval:
-            frac = (sim.time - self.t_start) / max(self.t_end - self.t_start, 1e-300)
-            eta = (now - self._t0) * (1 - frac) / frac if frac > 0 else float("nan")
-            print(f"evmd: t = {sim.time:.6g} / {self.t_end:.6g} ({100 * frac:.1f}%), "
-                  f"{events} events, {rate:.3g} events/s, ETA {eta:.0f} s",
-                  file=self.stream, flush=True)
+        elif now - self._last >= self.interval:
+            self._line(t, events, rate, now)
             self._last = now
+
+    def _line(self, t, events, rate, now, final=False):
+        span = max(self.t_end - self.t_start, 1e-300)
+        frac = min(max((t - self.t_start) / span, 0.0), 1.0)
+        elapsed = now - self._t0
+        if final:
+            tail = f"done in {elapsed:.1f} s"
+        else:
+            eta = elapsed * (1 - frac) / frac if frac > 0 else math.nan
+            tail = f"ETA {eta:.0f} s" if math.isfinite(eta) else "ETA -"
+        print(f"evmd: t = {t:.6g} / {self.t_end:.6g} ({100 * frac:.1f}%), {events} events, "
+              f"{rate:.3g} events/s, {tail}", file=self.stream, flush=True)

@@ -1,22 +1,151 @@
-"""Run a configuration into an output directory (what `evmd run` does)."""
+"""Run a configuration into an output directory (`evmd run`) and continue one (`evmd resume`).
+
+Operations of a run, in this order (the order matters at common times: the checkpoint is
+taken last, after every other operation has acted):
+1. TrajectoryWriter (if output.trajectory_interval > 0), frames into DIR/trajectory/;
+2. ObservableLog at run.sample_interval; after each sample the checkpoint trigger decides
+   whether to write a checkpoint: at the first sample at or after each multiple of
+   output.checkpoint_interval (0: none by simulated time), and at the first sample after
+   output.checkpoint_wall_seconds of wall time since the last one (0: none by wall time).
+A checkpoint is also written at the start and at the end.
+
+Checkpoints are taken only at sample times, which are stops of the event loop in any case:
+taking one adds no epoch boundary (run() rebases at every stop, which rounds), so a run with
+checkpoints is bitwise the run without them, and resuming at a checkpoint replays the same
+stops. See docs/robustness.md.
+"""
 
 from __future__ import annotations
 
+import contextlib
+import json
+import math
+import sys
+import time as _time
 from pathlib import Path
 
-from .config import as_config
-from .io import RUN_FILE, RunWriter
-from .observables import ObservableRecorder
+from . import __version__
+from .checkpoint import remove_stale_tmp
+from .config import Config, ConfigError, as_config
+from .io import RUN_FILE, ObservableLog, RunData, RunFile, RunFileError, read_resume_point
+from .io import read_start_state
 from .progress import ProgressReporter
 from .simulation import Simulation
+from .state import composition
+from .trajectory import TRAJ_DIR, TrajectoryWriter, clean_segments
 
 
 class RunExistsError(FileExistsError):
     """The output directory already holds a run."""
 
 
+class CheckpointTrigger:
+    """``on_sample`` callback of the ObservableLog: writes a checkpoint when one is due."""
+
+    def __init__(self, runfile: RunFile, cfg: Config, t_now: float, traj=None):
+        self.runfile = runfile
+        self.traj = traj
+        self.every = cfg.output.checkpoint_interval
+        self.wall = cfg.output.checkpoint_wall_seconds
+        self._schedule(t_now)
+
+    def _schedule(self, t):
+        self.next_time = ((math.floor(t / self.every + 1e-9) + 1) * self.every
+                          if self.every > 0 else math.inf)
+        self.last_wall = _time.monotonic()
+
+    def __call__(self, sim, log):
+        due = sim.time >= self.next_time * (1 - 1e-12)
+        due = due or (self.wall > 0 and _time.monotonic() - self.last_wall >= self.wall)
+        if due:
+            self.runfile.write(sim, log, self.traj, running=log)
+            self._schedule(sim.time)
+
+
+def end_time(start: float, cfg: Config) -> float:
+    """start + equilibration + duration [time], snapped to the sample grid k * sample_interval
+    when within 1e-9 of it: 28 * 0.05 = 1.4000000000000001 > 1.4, and a run should end on its
+    last sample (which makes extending it with `evmd resume --until` bitwise, too)."""
+    t = start + cfg.run.equilibration + cfg.run.duration
+    dt = cfg.run.sample_interval
+    k = round(t / dt)
+    return k * dt if abs(k * dt - t) <= 1e-9 * max(abs(t), dt) else t
+
+
+def _check_out_dir(out: Path, overwrite: bool):
+    path = out / RUN_FILE
+    if out.exists() and not out.is_dir():
+        raise RunExistsError(f"{out} exists and is not a directory")
+    if path.exists() and not overwrite:
+        hint = "use --overwrite to replace it"
+        try:
+            if not RunData(path).complete:
+                hint = f"continue it with `evmd resume {out}` or use --overwrite to replace it"
+        except RunFileError:
+            pass
+        raise RunExistsError(f"{out} already holds a run ({path}); {hint}")
+
+
+def _clear_run(out: Path):
+    """Remove a previous run's files (only ours) from ``out``."""
+    (out / RUN_FILE).unlink(missing_ok=True)
+    remove_stale_tmp(out, RUN_FILE)
+    clean_segments(out, keep=())
+    with contextlib.suppress(OSError):  # left alone if it holds anything else
+        (out / TRAJ_DIR).rmdir()
+
+
+def _start_state(cfg: Config):
+    """The state named by [system] initial, checked against the config; None without one."""
+    if not cfg.system.initial:
+        return None
+    state = read_start_state(cfg.system.initial, cfg.system.member)
+    radii, _, species = composition(cfg)
+    if state.n != len(radii) or (state.species != species).any():
+        raise ConfigError(
+            f"system.initial = {cfg.system.initial!r} holds {state.n} particles, but the config "
+            f"asks for {len(radii)} (system.n = {cfg.system.n}"
+            f"{' + intruder' if cfg.intruder.enabled else ''}, fluid first, intruder last)")
+    if state.box.boundary != cfg.system.boundary:
+        raise ConfigError(f"system.initial has boundary {state.box.boundary!r}, the config "
+                          f"system.boundary = {cfg.system.boundary!r}")
+    eta = state.packing_fraction
+    if abs(eta - cfg.system.packing_fraction) > 1e-6 * cfg.system.packing_fraction:
+        raise ConfigError(f"system.initial has packing fraction {eta:.9g}, the config "
+                          f"system.packing_fraction = {cfg.system.packing_fraction}")
+    return state
+
+
+def _operations(cfg: Config, out: Path, runfile: RunFile, t_now: float, extra=None,
+                observables=None):
+    traj = None
+    ops = []
+    if cfg.output.trajectory_interval > 0:
+        extra = extra or {}
+        traj = TrajectoryWriter(cfg.output.trajectory_interval, out, extra.get("segments", ()),
+                                extra.get("n_frames", 0))
+        ops.append(traj)
+    trigger = CheckpointTrigger(runfile, cfg, t_now, traj)
+    log = ObservableLog(cfg.run.sample_interval, arrays=observables, on_sample=[trigger])
+    ops.append(log)
+    return ops, log, traj
+
+
+def _drive(sim, runfile, log, traj, quiet, progress_interval, stream):
+    try:
+        with ProgressReporter(sim.time, runfile.target, quiet=quiet, interval=progress_interval,
+                              stream=stream) as progress:
+            sim.run(until=runfile.target, progress=progress)
+    except BaseException:
+        if traj is not None:
+            traj.abort()
+        raise
+    runfile.write(sim, log, traj, complete=True)
+    return runfile.path
+
+
 def run(config, out_dir, seed: int | None = None, overwrite: bool = False,
-        quiet: bool = True) -> Path:
+        quiet: bool = True, progress_interval: float = 30.0, stream=None) -> Path:
     """Simulate ``config`` for run.equilibration + run.duration and write ``out_dir/run.h5``.
 
     Everything is validated and the start state built before any file is touched. Returns the
@@ -24,21 +153,57 @@ def run(config, out_dir, seed: int | None = None, overwrite: bool = False,
     """
     cfg = as_config(config)
     out = Path(out_dir)
-    path = out / RUN_FILE
-    if path.exists() and not overwrite:
-        raise RunExistsError(f"{out} already holds a run ({path}); use --overwrite to replace it")
-    if out.exists() and not out.is_dir():
-        raise RunExistsError(f"{out} exists and is not a directory")
-    sim = Simulation(cfg, seed=seed)
+    _check_out_dir(out, overwrite)
+    sim = Simulation(cfg, seed=seed, state=_start_state(cfg))
     out.mkdir(parents=True, exist_ok=True)
-    writer = RunWriter(path, sim)
-    sim.add_operation(ObservableRecorder(cfg.run.sample_interval, on_sample=[writer.on_sample]))
-    t_end = sim.time + cfg.run.equilibration + cfg.run.duration
-    try:
-        with ProgressReporter(sim.time, t_end, quiet=quiet) as progress:
-            sim.run(until=t_end, progress=progress)
-    except BaseException:
-        writer.close(complete=False)
-        raise
-    writer.close(complete=True)
-    return path
+    _clear_run(out)  # only an old run's files, and only with --overwrite (or leftovers)
+    t_end = end_time(sim.time, cfg)
+    runfile = RunFile(out, t_end, start_method=sim.start_meta.get("start", "given"),
+                      start_time=sim.time)
+    ops, log, traj = _operations(cfg, out, runfile, sim.time)
+    for op in ops:
+        sim.add_operation(op)
+    runfile.write(sim, log, traj)
+    return _drive(sim, runfile, log, traj, quiet, progress_interval, stream)
+
+
+def resume(out_dir, until: float | None = None, quiet: bool = True,
+           progress_interval: float = 30.0, stream=None) -> Path:
+    """Continue the run in ``out_dir`` from its checkpoint to its end time, or to ``until``
+    [time] (a longer run: run.duration is raised accordingly). The result equals, bitwise, the
+    run made without interruption (see docs/robustness.md for the one exception: extending a
+    finished run whose end is not a sample time)."""
+    out = Path(out_dir)
+    ckpt, observables, old = read_resume_point(out)
+    extra = ckpt["extra"]
+    cfg = Config.from_dict(json.loads(ckpt["config"]))
+    t_ckpt = float(ckpt["time"])
+    start = float(extra["start_time"])
+    target = float(extra["target"])
+    if until is not None:
+        until = float(until)
+        if not (math.isfinite(until) and until >= t_ckpt):
+            raise ConfigError(f"--until = {until} is not allowed; allowed: a time >= the "
+                              f"checkpoint's time {t_ckpt:.12g}")
+        cfg = cfg.replace(run={"duration": until - start - cfg.run.equilibration})
+        target = end_time(start, cfg)
+    if ckpt["version"] != __version__:
+        print(f"evmd: warning: checkpoint written by evmd {ckpt['version']}, this is evmd "
+              f"{__version__}; bitwise continuation is not guaranteed", file=sys.stderr)
+    if old.complete and target <= t_ckpt:
+        return old.path
+    t_obs = observables["time"]
+    if old.complete and not (len(t_obs) and t_obs[-1] == t_ckpt):
+        print(f"evmd: warning: the run ended at t = {t_ckpt:.12g}, between two samples; the "
+              f"extension continues it exactly but is not bitwise the run made to "
+              f"{target:.12g} at once (one more epoch boundary)", file=sys.stderr)
+    remove_stale_tmp(out, RUN_FILE)
+    clean_segments(out, extra["segments"])
+    history = list(extra.get("history", ())) + [{"resumed_at_time": t_ckpt,
+                                                  "target": target, "version": __version__}]
+    runfile = RunFile(out, target, created=old.attrs.get("created"),
+                      start_method=str(old.attrs.get("start_method", "given")),
+                      start_time=start, history=history)
+    ops, log, traj = _operations(cfg, out, runfile, t_ckpt, extra, observables)
+    sim = Simulation.from_checkpoint(ckpt, operations=ops, config=cfg)
+    return _drive(sim, runfile, log, traj, quiet, progress_interval, stream)

@@ -15,6 +15,7 @@ particles are brought to that time before an operation runs.
 
 from __future__ import annotations
 
+import json
 import math
 import time as _time
 from dataclasses import asdict, dataclass
@@ -378,6 +379,73 @@ class Simulation:
         for op, _ in self._operations:
             if hasattr(op, "finish"):
                 op.finish(self)
+
+    # ------------------------------------------------------------------ checkpoints
+    def checkpoint(self, running=None) -> dict:
+        """Everything needed to continue this simulation bitwise, as a dict of plain values and
+        array copies (written to HDF5 by evmd.checkpoint).
+
+        Valid only where all particle clocks are 0: between runs, or inside an operation (run()
+        has just rebased). ``running``: the operation calling this from its ``__call__``; it has
+        already acted at this time, so its next trigger index is stored one ahead.
+        """
+        from . import __version__
+
+        if np.any(self.w.pf[:, L.SCLOCK] != 0.0):
+            raise RuntimeError("checkpoint() needs a synchronised state (call it between runs or "
+                               "from an operation)")
+        ops = [{"type": type(op).__name__, "interval": float(op.interval),
+                "next": int(k) + (op is running)} for op, k in self._operations]
+        return {
+            "version": __version__, "config": self.config.to_json(), "seed": int(self.seed),
+            "time": float(self.time), "wall_seconds": float(self.wall_seconds),
+            "rng_state": self.rng.bit_generator.state,
+            "params": self.prm._asdict(), "derived": self.derived.to_dict(),
+            "box": {"lx": self.box.lx, "lz": self.box.lz, "boundary": self.box.boundary},
+            "start_meta": dict(self.start_meta), "operations": ops,
+            "world": {name: np.array(a, copy=True) for name, a in self.w._asdict().items()},
+        }
+
+    @classmethod
+    def from_checkpoint(cls, ckpt: dict, operations=(), config=None) -> "Simulation":
+        """Rebuild a Simulation from ``checkpoint()``: arrays, parameters and rng state are
+        restored as stored (nothing is recomputed, so the continuation is bitwise that of the
+        original). ``operations`` must be the same kinds with the same intervals, in the same
+        order, as when the checkpoint was taken; they get their stored next trigger index.
+        ``config`` replaces the stored one (only [run]/[output] may differ, e.g. a longer run)."""
+        from .state import Box
+
+        sim = cls.__new__(cls)
+        sim.config = as_config(config) if config is not None else Config.from_dict(
+            json.loads(ckpt["config"]))
+        sim.seed = int(ckpt["seed"])
+        sim.start_meta = dict(ckpt["start_meta"])
+        sim.derived = Derived(**ckpt["derived"])
+        sim.rng = np.random.Generator(np.random.PCG64())
+        sim.rng.bit_generator.state = ckpt["rng_state"]
+        sim.time = float(ckpt["time"])
+        sim.box = Box(**ckpt["box"])
+        sim.prm = Params(**ckpt["params"])
+        template = {"pf": np.float64, "tkey": np.float64, "force": np.float64, "accum": np.float64}
+        arrays = {}
+        for name in World._fields:
+            a = np.ascontiguousarray(ckpt["world"][name], dtype=template.get(name, np.int64))
+            arrays[name] = a.copy() if not a.flags.writeable else a
+        sim.w = World(**arrays)
+        sim._operations = []
+        sim.wall_seconds = float(ckpt["wall_seconds"])
+        sim._warm = False
+        stored = ckpt["operations"]
+        if len(stored) != len(operations):
+            raise ValueError(f"checkpoint has {len(stored)} operations "
+                             f"({[s['type'] for s in stored]}), {len(operations)} given")
+        for op, rec in zip(operations, stored):
+            if type(op).__name__ != rec["type"] or float(op.interval) != rec["interval"]:
+                raise ValueError(f"operation {type(op).__name__} (interval {op.interval}) does not "
+                                 f"match the checkpoint's {rec['type']} (interval {rec['interval']})")
+            sim.add_operation(op)
+            sim._operations[-1][1] = int(rec["next"])
+        return sim
 
 
 _SP = ("small", "big", "intruder")

@@ -1,0 +1,5 @@
+"""``python -m evmd`` = the ``evmd`` command."""
+
+from .cli import main
+
+main()

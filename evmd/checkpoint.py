@@ -1,0 +1,119 @@
+"""Checkpoints: storing ``Simulation.checkpoint()`` in HDF5, and atomic file replacement.
+
+A checkpoint is the group ``/checkpoint`` of ``DIR/run.h5`` (see evmd.io for why it lives in
+the run file): the World arrays as datasets ``world/<name>`` with their exact dtypes, and every
+scalar (time, rng state, Params, Derived, operations' next trigger indices, config, seed,
+version, wall_seconds, the run's sample and frame counts) as one JSON attribute ``meta``.
+JSON keeps Python ints exactly (the 128-bit PCG64 state) and floats exactly (repr round-trip,
+inf as Infinity). A SHA-256 ``digest`` over meta and the array bytes is checked on reading,
+so a damaged checkpoint is refused instead of continuing from wrong numbers.
+
+``atomic_h5(path)`` writes a file as a whole: a temporary file in the same directory, closed,
+fsynced, then ``os.replace``d over ``path`` and the directory fsynced. A reader (or a run
+killed at any moment) sees either the old complete file or the new complete one.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import os
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+TMP_PREFIX = "."
+TMP_SUFFIX = ".tmp"
+
+
+class CheckpointError(ValueError):
+    """A checkpoint is missing, damaged or does not fit the run."""
+
+
+# ----------------------------------------------------------------------------- atomic files
+def fsync_path(path) -> None:
+    """Flush a file's (or directory's) data to stable storage."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def tmp_name(path: Path) -> Path:
+    return path.with_name(f"{TMP_PREFIX}{path.name}.{os.getpid()}{TMP_SUFFIX}")
+
+
+def replace_atomically(tmp: Path, path: Path) -> None:
+    """fsync ``tmp``, rename it over ``path``, fsync the directory (the rename is durable)."""
+    fsync_path(tmp)
+    os.replace(tmp, path)
+    fsync_path(path.parent)
+
+
+@contextlib.contextmanager
+def atomic_h5(path):
+    """``with atomic_h5(p) as h5:`` -- write a complete new HDF5 file that replaces ``p`` only
+    once it is closed and on disk; on any error the old file is left as it was."""
+    path = Path(path)
+    tmp = tmp_name(path)
+    try:
+        with h5py.File(tmp, "w") as h5:
+            yield h5
+        replace_atomically(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def remove_stale_tmp(directory: Path, name: str) -> list[Path]:
+    """Delete temporary files of ``name`` left by a killed writer (never renamed into place)."""
+    gone = []
+    for p in Path(directory).glob(f"{TMP_PREFIX}{name}.*{TMP_SUFFIX}"):
+        p.unlink(missing_ok=True)
+        gone.append(p)
+    return gone
+
+
+# ----------------------------------------------------------------------------- (de)serialise
+def _digest(meta_json: str, world: dict) -> str:
+    h = hashlib.sha256(meta_json.encode())
+    for name in sorted(world):
+        a = np.ascontiguousarray(world[name])
+        h.update(f"{name}:{a.dtype.str}:{a.shape}".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def write_checkpoint(group, ckpt: dict, extra: dict | None = None) -> None:
+    """Store a ``Simulation.checkpoint()`` dict (plus run-level ``extra`` values such as the
+    sample count) in an HDF5 group."""
+    meta = {k: v for k, v in ckpt.items() if k != "world"}
+    meta["extra"] = dict(extra or {})
+    meta_json = json.dumps(meta, sort_keys=True)
+    g = group.create_group("world")
+    for name, a in ckpt["world"].items():
+        g.create_dataset(name, data=a)
+    group.attrs["meta"] = meta_json
+    group.attrs["digest"] = _digest(meta_json, ckpt["world"])
+
+
+def read_checkpoint(group) -> dict:
+    """Inverse of write_checkpoint; ``result["extra"]`` holds the run-level values.
+    Raises CheckpointError if the group is incomplete or its digest does not match."""
+    try:
+        meta_json = group.attrs["meta"]
+        digest = group.attrs["digest"]
+        world = {name: ds[()] for name, ds in group["world"].items()}
+    except (KeyError, OSError) as exc:
+        raise CheckpointError(f"checkpoint group {group.name} is incomplete ({exc})") from None
+    if isinstance(meta_json, bytes):
+        meta_json = meta_json.decode()
+    if _digest(meta_json, world) != digest:
+        raise CheckpointError(f"checkpoint {group.file.filename}:{group.name} is damaged "
+                              f"(SHA-256 of its contents does not match)")
+    ckpt = json.loads(meta_json)
+    ckpt["world"] = world
+    return ckpt

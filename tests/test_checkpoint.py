@@ -1,0 +1,233 @@
+"""Checkpoints and resume: a resumed run is bitwise the uninterrupted run.
+
+Compared exactly (np.array_equal, no tolerance): every observable, the final positions and
+velocities, all engine arrays of the last checkpoint (particle clocks, event calendar, cell
+lists, counters), the PCG64 state, and every trajectory frame. Exactness is the claim:
+the continuation restores every bit the event loop reads, and stops at the same epoch
+boundaries, so any difference is a bug.
+"""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+
+import h5py
+import numpy as np
+import pytest
+
+import evmd
+from evmd.checkpoint import CheckpointError, read_checkpoint, write_checkpoint
+from evmd.io import RunData
+from evmd.observables import ObservableRecorder
+
+EVMD = [sys.executable, "-m", "evmd"]
+DRIVEN = {  # kicks and an intruder with force on, in each case
+    "single-periodic-x": {
+        "system": {"n": 120, "packing_fraction": 0.5, "boundary": "periodic-x"},
+        "dynamics": {"restitution": 0.9, "friction": 1.0},
+        "driving": {"kind": "single"},
+        "intruder": {"enabled": True, "force": 5.0}},
+    "pair-walls": {
+        "system": {"n": 120, "packing_fraction": 0.5, "boundary": "walls"},
+        "dynamics": {"restitution": 0.9, "friction": 0.0},
+        "driving": {"kind": "pair"},
+        "intruder": {"enabled": True, "force": 5.0}},
+    "pair-periodic-x-long-samples": {  # sample interval > 1/gamma: epochs split at 1/gamma
+        "system": {"n": 120, "packing_fraction": 0.4, "boundary": "periodic-x"},
+        "dynamics": {"restitution": 0.8, "friction": 2.0},
+        "driving": {"kind": "pair"},
+        "intruder": {"enabled": True, "force": 2.0, "position": "left"}},
+}
+
+
+def with_run(cfg, duration, sample=0.05, traj=0.1, ckpt=0.0, **output):
+    d = json.loads(json.dumps(cfg))
+    d["run"] = {"duration": duration, "sample_interval": sample, "seed": 11}
+    d["output"] = {"trajectory_interval": traj, "checkpoint_interval": ckpt, **output}
+    return evmd.Config.from_dict(d)
+
+
+def snapshot(run_dir) -> dict:
+    """Everything that must agree bitwise between two runs."""
+    out = {}
+    with h5py.File(os.path.join(run_dir, "run.h5"), "r") as h5:
+        for g in ("observables", "final_state", "checkpoint/world"):
+            for k, ds in h5[g].items():
+                out[f"{g}/{k}"] = ds[()]
+        for el in ("position", "velocity", "image"):
+            for k in ("value", "step", "time"):
+                out[f"traj/{el}/{k}"] = h5[f"particles/all/{el}/{k}"][()]
+        out["rng"] = json.loads(h5["checkpoint"].attrs["meta"])["rng_state"]
+        out["config"] = h5.attrs["config"]
+        out["time"] = h5.attrs["time"]
+    return out
+
+
+def assert_bitwise(a: dict, b: dict, min_samples=10):
+    assert a.keys() == b.keys()
+    differ = [k for k in a if not (np.array_equal(a[k], b[k], equal_nan=True)
+                                   if isinstance(a[k], np.ndarray) else a[k] == b[k])]
+    assert not differ, f"not bitwise equal: {differ}"
+    assert len(a["observables/time"]) >= min_samples and len(a["traj/position/value"]) >= 5
+
+
+def toml_text(cfg: evmd.Config) -> str:
+    """TOML of a config (finite numbers, strings, bools: JSON spells them as TOML does)."""
+    return "".join(f"[{sec}]\n" + "".join(f"{k} = {json.dumps(v)}\n" for k, v in keys.items())
+                   for sec, keys in cfg.to_dict().items())
+
+
+def cli(*args, **kw):
+    return subprocess.run([*EVMD, *map(str, args)], capture_output=True, text=True, **kw)
+
+
+@pytest.mark.parametrize("name", sorted(DRIVEN))
+def test_resume_in_new_process_is_bitwise(tmp_path, name):
+    """run 0 -> T  ==  run 0 -> T/2 (checkpoint at its end), new process, resume -> T."""
+    cfg = DRIVEN[name]
+    long_samples = name.endswith("long-samples")
+    t_end, sample = (4.0, 1.0) if long_samples else (2.0, 0.05)
+    evmd.run(with_run(cfg, t_end, sample=sample, traj=sample), tmp_path / "full")
+    evmd.run(with_run(cfg, t_end / 2, sample=sample, traj=sample), tmp_path / "half")
+    res = cli("resume", tmp_path / "half", "--until", t_end, "-q", "--no-summary")
+    assert res.returncode == 0, res.stderr
+    assert_bitwise(snapshot(tmp_path / "full"), snapshot(tmp_path / "half"),
+                   min_samples=5 if long_samples else 40)
+    assert RunData(tmp_path / "half").complete
+
+
+def test_checkpoints_do_not_perturb_the_run(tmp_path):
+    """Checkpoints at every sample (and by wall time at every sample) give the same run as
+    none: they are taken at stops the event loop makes anyway."""
+    cfg = DRIVEN["single-periodic-x"]
+    evmd.run(with_run(cfg, 1.4, ckpt=0.0, checkpoint_wall_seconds=0.0), tmp_path / "none")
+    evmd.run(with_run(cfg, 1.4, ckpt=0.05, checkpoint_wall_seconds=1e-9), tmp_path / "many")
+    a, b = snapshot(tmp_path / "none"), snapshot(tmp_path / "many")
+    assert a.pop("config") != b.pop("config")  # only the [output] checkpoint keys differ
+    assert_bitwise(a, b)
+    # 15 frames, each sealed on its own, merged binary-counter style: 8 + 4 + 2 + 1
+    segments = sorted(os.listdir(tmp_path / "many" / "trajectory"))
+    assert segments == ["frames-000000000-000000007.h5", "frames-000000008-000000011.h5",
+                        "frames-000000012-000000013.h5", "frames-000000014-000000014.h5"]
+
+
+def test_python_api_checkpoint_roundtrip(tmp_path):
+    """Simulation.checkpoint -> HDF5 -> from_checkpoint continues bitwise (in one process)."""
+    cfg = with_run(DRIVEN["pair-walls"], 1.0)
+    a = evmd.Simulation(cfg, seed=3)
+    ra = a.add_operation(ObservableRecorder(0.05))
+    a.run(until=1.0)
+    b = evmd.Simulation(cfg, seed=3)
+    rb = b.add_operation(ObservableRecorder(0.05))
+    b.run(until=0.5)
+    with h5py.File(tmp_path / "c.h5", "w") as h5:
+        write_checkpoint(h5.create_group("checkpoint"), b.checkpoint(), {"note": 1})
+    with h5py.File(tmp_path / "c.h5", "r") as h5:
+        ckpt = read_checkpoint(h5["checkpoint"])
+    assert ckpt["extra"] == {"note": 1}
+    rc = ObservableRecorder(0.05)
+    c = evmd.Simulation.from_checkpoint(ckpt, operations=[rc])
+    c.run(until=1.0)
+    for f in a.w._fields:
+        assert np.array_equal(getattr(a.w, f), getattr(c.w, f)), f
+    assert a.rng.bit_generator.state == c.rng.bit_generator.state
+    ref, got = ra.arrays(), {k: np.concatenate([rb.arrays()[k], rc.arrays()[k]])
+                             for k in ra.arrays()}
+    assert all(np.array_equal(ref[k], got[k]) for k in ref)
+    with pytest.raises(ValueError, match="operations"):
+        evmd.Simulation.from_checkpoint(ckpt, operations=[])
+
+
+def test_checkpoint_refused_inside_an_epoch():
+    sim = evmd.Simulation(with_run(DRIVEN["pair-walls"], 1.0), seed=1)
+    seen = []
+
+    def progress(s, n):
+        with pytest.raises(RuntimeError, match="synchronised"):
+            s.checkpoint()
+        seen.append(n)
+
+    sim.run(until=0.2, progress=progress, events_per_call=500)
+    assert len(seen) > 2
+
+
+def test_damaged_checkpoint_is_refused(tmp_path):
+    evmd.run(with_run(DRIVEN["pair-walls"], 0.2, traj=0.0), tmp_path / "r")
+    with h5py.File(tmp_path / "r" / "run.h5", "r+") as h5:
+        h5["checkpoint/world/pf"][3, 0] += 1e-12
+    with pytest.raises(evmd.RunFileError, match="damaged"):
+        evmd.resume(tmp_path / "r", until=0.4)
+    with h5py.File(tmp_path / "r" / "run.h5", "r") as h5, pytest.raises(CheckpointError):
+        read_checkpoint(h5["checkpoint"])
+
+
+def test_resume_of_complete_run_is_a_no_op(tmp_path):
+    evmd.run(with_run(DRIVEN["pair-walls"], 0.2, traj=0.0), tmp_path / "r")
+    before = (tmp_path / "r" / "run.h5").read_bytes()
+    evmd.resume(tmp_path / "r")
+    assert (tmp_path / "r" / "run.h5").read_bytes() == before
+
+
+def test_extension_from_between_samples_warns(tmp_path):
+    evmd.run(with_run(DRIVEN["pair-walls"], 0.23, traj=0.0), tmp_path / "r")
+    res = cli("resume", tmp_path / "r", "--until", 0.4, "-q", "--no-summary")
+    assert res.returncode == 0 and "between two samples" in res.stderr, res.stderr
+
+
+# ----------------------------------------------------------------------------- SIGKILL
+def files_open(run_dir):
+    """run.h5 opens, its observables end at its checkpoint and every trajectory frame it
+    indexes is present (a missing segment would read as NaN fill)."""
+    data = RunData(run_dir)
+    n = json.loads(h5py.File(data.path, "r")["checkpoint"].attrs["meta"])["extra"]["n_samples"]
+    assert all(len(v) == n for v in data.observables.values())
+    with h5py.File(data.path, "r") as h5:
+        for el in ("position", "velocity"):
+            assert np.isfinite(h5[f"particles/all/{el}/value"][()]).all()
+        assert (h5["particles/all/image/value"][()] > -(2 ** 61)).all()
+    return data
+
+
+def test_sigkill_at_random_moments_then_resume_is_bitwise(tmp_path):
+    """>= 10 SIGKILLs of `evmd run` / `evmd resume` at random moments (checkpoints at every
+    second sample, trajectory frames on, so kills land in the event loop, in sampling and in
+    checkpoint writes); after every kill the files open and `evmd resume` goes on; the final
+    result equals the uninterrupted run bitwise."""
+    cfg = with_run(DRIVEN["single-periodic-x"], 12.0, sample=0.05, traj=0.1, ckpt=0.1)
+    cfg_file = tmp_path / "fault.toml"
+    cfg_file.write_text(toml_text(cfg))
+    evmd.run(evmd.load_config(cfg_file), tmp_path / "ref")
+    reference = snapshot(tmp_path / "ref")
+
+    out = tmp_path / "killed"
+    rng = np.random.default_rng(20240605)
+    kills = launches = 0
+    while kills < 10:
+        launches += 1
+        assert launches < 40, "the run finished before 10 kills; make it longer"
+        fresh = not (out / "run.h5").exists()
+        args = (["run", cfg_file, "--out", out] if fresh else ["resume", out]) + ["-q",
+                                                                                  "--no-summary"]
+        proc = subprocess.Popen([*EVMD, *map(str, args)], stdout=subprocess.DEVNULL,
+                                stderr=subprocess.PIPE, text=True)
+        try:
+            proc.wait(timeout=rng.uniform(0.3, 3.5))
+        except subprocess.TimeoutExpired:
+            proc.send_signal(signal.SIGKILL)
+            proc.wait()
+            kills += 1
+        else:
+            assert proc.returncode == 0, proc.stderr.read()
+            if RunData(out).complete:
+                pytest.fail("the run finished before 10 kills; make it longer")
+        proc.stderr.close()
+        if (out / "run.h5").exists():
+            files_open(out)
+    res = cli("resume", out, "-q", "--no-summary", timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert RunData(out).complete
+    assert_bitwise(reference, snapshot(out))
+    leftovers = [p for p in (out / "trajectory").iterdir() if p.suffix != ".h5"]
+    assert not leftovers and not list(out.glob(".run.h5.*"))
