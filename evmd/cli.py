@@ -17,14 +17,16 @@ import typer
 
 from .config import ConfigError, Config, load_config
 from .io import RunData, RunFileError
-from .runner import RunExistsError, resume as resume_run, run as run_config
+from .runner import RunBusyError, RunExistsError, RunWriteError
+from .runner import resume as resume_run, run as run_config
 from .simulation import SimulationError
 from .summary import format_table, summarize
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Event-driven MD of driven granular hard disks (evmd).")
 
-USER_ERRORS = (ConfigError, RunExistsError, RunFileError, SimulationError, FileNotFoundError)
+USER_ERRORS = (ConfigError, RunExistsError, RunFileError, SimulationError, FileNotFoundError,
+               RunBusyError, RunWriteError)
 
 
 def _fail(exc) -> None:

@@ -138,9 +138,10 @@ class Output:
     trajectory_interval: float = 0.0
     """[time] between trajectory frames; 0: none"""
     checkpoint_interval: float = 0.0
-    """[time] simulated time between checkpoints; 0: only at the end"""
+    """[time] simulated time between checkpoints (taken at the first sample at or after each
+    multiple); 0: none by simulated time (still at the start and the end)"""
     checkpoint_wall_seconds: float = 600.0
-    """[s] wall time between checkpoints"""
+    """[s] wall time between checkpoints (taken at the first sample after it); 0: none"""
 
 
 SECTIONS = {

@@ -19,7 +19,7 @@ observables, checkpoint and the trajectory's index -- is written next to the old
 and renamed over it (evmd.checkpoint.atomic_h5). At any moment run.h5 is a complete file
 whose observables end exactly at its checkpoint; resuming continues from there and appends,
 so nothing has to be cut back in the file itself. The cost per checkpoint is writing the
-state (~0.26 kB per particle) and the observables so far (~0.2 kB per sample); trajectory
+state (~0.3 kB per particle) and the observables so far (~0.2 kB per sample); trajectory
 frames are written once, to segment files.
 """
 

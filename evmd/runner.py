@@ -18,8 +18,10 @@ stops. See docs/robustness.md.
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import json
 import math
+import os
 import sys
 import time as _time
 from pathlib import Path
@@ -39,6 +41,34 @@ class RunExistsError(FileExistsError):
     """The output directory already holds a run."""
 
 
+class RunBusyError(RuntimeError):
+    """Another evmd process is writing the run directory."""
+
+
+class RunWriteError(OSError):
+    """Writing the run's files failed (disk full, ...); the last checkpoint is intact."""
+
+
+LOCK_FILE = ".evmd.lock"
+
+
+@contextlib.contextmanager
+def _locked(out: Path):
+    """Hold an exclusive lock on ``out`` while writing it: two processes appending to one run
+    would interleave its files. flock is released by the kernel when a process dies, so a
+    killed run never leaves a stale lock."""
+    fd = os.open(out / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            raise RunBusyError(f"{out} is being written by another evmd process; wait for it "
+                               f"or stop it first") from None
+        yield
+    finally:
+        os.close(fd)
+
+
 class CheckpointTrigger:
     """``on_sample`` callback of the ObservableLog: writes a checkpoint when one is due."""
 
@@ -48,6 +78,8 @@ class CheckpointTrigger:
         self.every = cfg.output.checkpoint_interval
         self.wall = cfg.output.checkpoint_wall_seconds
         self._schedule(t_now)
+        self._last_sample = None
+        self._warned = False
 
     def _schedule(self, t):
         self.next_time = ((math.floor(t / self.every + 1e-9) + 1) * self.every
@@ -55,8 +87,17 @@ class CheckpointTrigger:
         self.last_wall = _time.monotonic()
 
     def __call__(self, sim, log):
+        now = _time.monotonic()
+        if self._last_sample is not None and self.wall > 0 and not self._warned \
+                and now - self._last_sample > 2 * self.wall:
+            self._warned = True
+            print(f"evmd: note: one sample interval took {now - self._last_sample:.0f} s of "
+                  f"wall time, more than output.checkpoint_wall_seconds = {self.wall:g}; "
+                  f"checkpoints are taken at samples only: lower run.sample_interval",
+                  file=sys.stderr)
+        self._last_sample = now
         due = sim.time >= self.next_time * (1 - 1e-12)
-        due = due or (self.wall > 0 and _time.monotonic() - self.last_wall >= self.wall)
+        due = due or (self.wall > 0 and now - self.last_wall >= self.wall)
         if due:
             self.runfile.write(sim, log, self.traj, running=log)
             self._schedule(sim.time)
@@ -131,16 +172,23 @@ def _operations(cfg: Config, out: Path, runfile: RunFile, t_now: float, extra=No
     return ops, log, traj
 
 
-def _drive(sim, runfile, log, traj, quiet, progress_interval, stream):
+def _drive(sim, runfile, log, traj, quiet, progress_interval, stream, first_write=False):
     try:
+        if first_write:
+            runfile.write(sim, log, traj)
         with ProgressReporter(sim.time, runfile.target, quiet=quiet, interval=progress_interval,
                               stream=stream) as progress:
             sim.run(until=runfile.target, progress=progress)
-    except BaseException:
+        runfile.write(sim, log, traj, complete=True)
+    except BaseException as exc:
         if traj is not None:
-            traj.abort()
+            with contextlib.suppress(OSError):
+                traj.abort()
+        if isinstance(exc, OSError):
+            raise RunWriteError(f"writing {runfile.dir} failed ({exc}); run.h5 holds the last "
+                                f"checkpoint: fix the cause and continue with "
+                                f"`evmd resume {runfile.dir}`") from None
         raise
-    runfile.write(sim, log, traj, complete=True)
     return runfile.path
 
 
@@ -156,15 +204,17 @@ def run(config, out_dir, seed: int | None = None, overwrite: bool = False,
     _check_out_dir(out, overwrite)
     sim = Simulation(cfg, seed=seed, state=_start_state(cfg))
     out.mkdir(parents=True, exist_ok=True)
-    _clear_run(out)  # only an old run's files, and only with --overwrite (or leftovers)
-    t_end = end_time(sim.time, cfg)
-    runfile = RunFile(out, t_end, start_method=sim.start_meta.get("start", "given"),
-                      start_time=sim.time)
-    ops, log, traj = _operations(cfg, out, runfile, sim.time)
-    for op in ops:
-        sim.add_operation(op)
-    runfile.write(sim, log, traj)
-    return _drive(sim, runfile, log, traj, quiet, progress_interval, stream)
+    with _locked(out):
+        _check_out_dir(out, overwrite)  # again, now that no other process can write here
+        _clear_run(out)  # only an old run's files, and only with --overwrite (or leftovers)
+        t_end = end_time(sim.time, cfg)
+        runfile = RunFile(out, t_end, start_method=sim.start_meta.get("start", "given"),
+                          start_time=sim.time)
+        ops, log, traj = _operations(cfg, out, runfile, sim.time)
+        for op in ops:
+            sim.add_operation(op)
+        return _drive(sim, runfile, log, traj, quiet, progress_interval, stream,
+                      first_write=True)
 
 
 def resume(out_dir, until: float | None = None, quiet: bool = True,
@@ -174,6 +224,12 @@ def resume(out_dir, until: float | None = None, quiet: bool = True,
     run made without interruption (see docs/robustness.md for the one exception: extending a
     finished run whose end is not a sample time)."""
     out = Path(out_dir)
+    RunData(out)  # a clear error for a missing or foreign run, before creating the lock file
+    with _locked(out):
+        return _resume_locked(out, until, quiet, progress_interval, stream)
+
+
+def _resume_locked(out, until, quiet, progress_interval, stream):
     ckpt, observables, old = read_resume_point(out)
     extra = ckpt["extra"]
     cfg = Config.from_dict(json.loads(ckpt["config"]))
@@ -192,7 +248,7 @@ def resume(out_dir, until: float | None = None, quiet: bool = True,
               f"{__version__}; bitwise continuation is not guaranteed", file=sys.stderr)
     if old.complete and target <= t_ckpt:
         return old.path
-    t_obs = observables["time"]
+    t_obs = observables.get("time", ())
     if old.complete and not (len(t_obs) and t_obs[-1] == t_ckpt):
         print(f"evmd: warning: the run ended at t = {t_ckpt:.12g}, between two samples; the "
               f"extension continues it exactly but is not bitwise the run made to "

@@ -190,44 +190,78 @@ def files_open(run_dir):
     return data
 
 
-def test_sigkill_at_random_moments_then_resume_is_bitwise(tmp_path):
-    """>= 10 SIGKILLs of `evmd run` / `evmd resume` at random moments (checkpoints at every
-    second sample, trajectory frames on, so kills land in the event loop, in sampling and in
-    checkpoint writes); after every kill the files open and `evmd resume` goes on; the final
-    result equals the uninterrupted run bitwise."""
-    cfg = with_run(DRIVEN["single-periodic-x"], 12.0, sample=0.05, traj=0.1, ckpt=0.1)
-    cfg_file = tmp_path / "fault.toml"
-    cfg_file.write_text(toml_text(cfg))
-    evmd.run(evmd.load_config(cfg_file), tmp_path / "ref")
-    reference = snapshot(tmp_path / "ref")
-
-    out = tmp_path / "killed"
-    rng = np.random.default_rng(20240605)
+def kill_experiment(cfg_file, out, rng, max_kills):
+    """Launch `evmd run`, then `evmd resume` again and again, SIGKILLing each at a random
+    moment, until ``max_kills`` kills or the run is complete; then resume to the end.
+    Returns the number of kills (of processes still running)."""
     kills = launches = 0
-    while kills < 10:
+    while kills < max_kills:
         launches += 1
-        assert launches < 40, "the run finished before 10 kills; make it longer"
+        assert launches < 60
         fresh = not (out / "run.h5").exists()
         args = (["run", cfg_file, "--out", out] if fresh else ["resume", out]) + ["-q",
                                                                                   "--no-summary"]
         proc = subprocess.Popen([*EVMD, *map(str, args)], stdout=subprocess.DEVNULL,
                                 stderr=subprocess.PIPE, text=True)
         try:
-            proc.wait(timeout=rng.uniform(0.3, 3.5))
+            proc.wait(timeout=rng.uniform(0.3, 3.0))
         except subprocess.TimeoutExpired:
             proc.send_signal(signal.SIGKILL)
             proc.wait()
             kills += 1
         else:
             assert proc.returncode == 0, proc.stderr.read()
-            if RunData(out).complete:
-                pytest.fail("the run finished before 10 kills; make it longer")
         proc.stderr.close()
         if (out / "run.h5").exists():
-            files_open(out)
+            if files_open(out).complete:
+                break
     res = cli("resume", out, "-q", "--no-summary", timeout=300)
     assert res.returncode == 0, res.stderr
     assert RunData(out).complete
-    assert_bitwise(reference, snapshot(out))
     leftovers = [p for p in (out / "trajectory").iterdir() if p.suffix != ".h5"]
     assert not leftovers and not list(out.glob(".run.h5.*"))
+    return kills
+
+
+def test_sigkill_at_random_moments_then_resume_is_bitwise(tmp_path):
+    """>= 10 SIGKILLs of `evmd run` / `evmd resume` at random moments (checkpoints at every
+    second sample, trajectory frames on, so kills land in start-up, the event loop, sampling
+    and checkpoint writes); after every kill the files open and `evmd resume` goes on; the
+    final result equals the uninterrupted run bitwise. On a fast machine the run may finish
+    before 10 kills: then it is checked and the experiment repeated in a new directory."""
+    cfg = with_run(DRIVEN["single-periodic-x"], 24.0, sample=0.05, traj=0.1, ckpt=0.1)
+    cfg_file = tmp_path / "fault.toml"
+    cfg_file.write_text(toml_text(cfg))
+    evmd.run(evmd.load_config(cfg_file), tmp_path / "ref")
+    reference = snapshot(tmp_path / "ref")
+    rng = np.random.default_rng(20240605)
+    kills = 0
+    for attempt in range(5):
+        out = tmp_path / f"killed{attempt}"
+        kills += kill_experiment(cfg_file, out, rng, 10 - kills)
+        assert_bitwise(reference, snapshot(out))
+        if kills >= 10:
+            break
+    assert kills >= 10
+
+
+def test_ctrl_c_leaves_a_resumable_run(tmp_path):
+    """SIGINT (Ctrl-C) ends `evmd run` with one line and status 130; resume is bitwise."""
+    cfg = with_run(DRIVEN["pair-walls"], 3.0, sample=0.05, traj=0.1, ckpt=0.5)
+    (tmp_path / "c.toml").write_text(toml_text(cfg))
+    evmd.run(evmd.load_config(tmp_path / "c.toml"), tmp_path / "ref")
+    proc = subprocess.Popen([*EVMD, "run", str(tmp_path / "c.toml"), "--out",
+                             str(tmp_path / "r"), "--no-summary", "--progress-every", "0"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    for _ in range(3):  # a few status lines: the run is inside the event loop by then
+        assert proc.stderr.readline().startswith("evmd: t = ")
+    proc.send_signal(signal.SIGINT)
+    rest = proc.stderr.read()
+    assert proc.wait() == 130, rest
+    assert "interrupted" in rest and f"evmd resume {tmp_path / 'r'}" in rest
+    assert "Traceback" not in rest
+    files_open(tmp_path / "r")
+    assert not RunData(tmp_path / "r").complete
+    res = cli("resume", tmp_path / "r", "-q", "--no-summary")
+    assert res.returncode == 0, res.stderr
+    assert_bitwise(snapshot(tmp_path / "ref"), snapshot(tmp_path / "r"))

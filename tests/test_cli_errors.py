@@ -273,3 +273,46 @@ def test_resume_until_before_checkpoint(finished_run):
 def test_export_unknown_format(finished_run):
     assert_user_error(invoke(["export", finished_run[1], "--to", "xyz"]), "--to = 'xyz'",
                       "lammps-dump")
+
+
+def test_second_writer_is_refused(tmp_path, finished_run):
+    import fcntl
+    import os
+    cfg, out = finished_run
+    fd = os.open(out / ".evmd.lock", os.O_RDWR | os.O_CREAT)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # as a running `evmd resume` holds it
+        assert_user_error(invoke(["resume", out, "--until", "0.4"]),
+                          "is being written by another evmd process")
+        assert_user_error(invoke(["run", cfg, "--out", out, "--overwrite", "-q"]),
+                          "is being written by another evmd process")
+    finally:
+        os.close(fd)
+
+
+def test_write_failure_is_one_message_and_resumable(tmp_path, finished_run, monkeypatch):
+    """A failing write (disk full) mid-run: one line, the last checkpoint stays readable and
+    `evmd resume` finishes the run."""
+    import evmd.io
+    cfg_path, _ = finished_run
+    real, calls = evmd.io.atomic_h5, []
+
+    def flaky(path):
+        calls.append(path)
+        if len(calls) == 2:
+            raise OSError(28, "No space left on device")
+        return real(path)
+
+    monkeypatch.setattr(evmd.io, "atomic_h5", flaky)
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(toml(merged({"run": {"duration": 0.6}, "output": {"checkpoint_interval": 0.2}})))
+    out = tmp_path / "out"
+    assert_user_error(invoke(["run", cfg, "--out", out, "-q"]), "No space left on device",
+                      "run.h5 holds the last checkpoint", f"evmd resume {out}")
+    monkeypatch.setattr(evmd.io, "atomic_h5", real)
+    with h5py.File(out / "run.h5", "r") as h5:
+        assert h5.attrs["time"] == 0.0 and not h5.attrs["complete"]
+    res = invoke(["resume", out, "--no-summary", "-q"])
+    assert res.exit_code == 0, res.stderr
+    with h5py.File(out / "run.h5", "r") as h5:
+        assert h5.attrs["complete"] and len(h5["observables/time"]) == 7
