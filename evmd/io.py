@@ -125,6 +125,7 @@ class RunFile:
             a["version"] = __version__
             a["config"] = sim.config.to_json()
             a["seed"] = sim.seed
+            a["spawn_key"] = json.dumps(list(sim.spawn_key))
             a["derived"] = _json(sim.derived.to_dict())
             a["created"] = self.created
             a["written"] = _now()

@@ -139,20 +139,22 @@ class Simulation:
     ----------
     config : Config | dict | path
         The run configuration (see evmd.config); dicts and TOML files are validated.
-    seed : int, optional
-        Root seed; defaults to ``config.run.seed``.
+    seed : int or numpy.random.SeedSequence, optional
+        Root seed; defaults to ``config.run.seed``. Ensemble members use children of one
+        SeedSequence (``SeedSequence(root).spawn(K)[k]``); its entropy and spawn key are kept
+        as provenance (``seed``, ``spawn_key``).
     state : State, optional
         Start state; default: built from the config (random placement, Maxwellian velocities
         at ``driving.temperature``).
     """
 
-    def __init__(self, config=None, seed: int | None = None, state: State | None = None):
+    def __init__(self, config=None, seed=None, state: State | None = None):
         self.config = as_config(config)
         cfg = self.config
-        self.seed = int(cfg.run.seed if seed is None else seed)
-        if self.seed < 0:
-            raise ConfigError(f"seed = {self.seed} is not allowed; allowed: an integer >= 0")
-        init_seq, loop_seq = np.random.SeedSequence(self.seed).spawn(2)
+        seq = seed_sequence(cfg.run.seed if seed is None else seed)
+        self.seed = int(seq.entropy)
+        self.spawn_key = tuple(int(k) for k in seq.spawn_key)
+        init_seq, loop_seq = seq.spawn(2)
         if state is None:
             from .packing import start_state  # dense states come from the packing module
             state = start_state(cfg, np.random.default_rng(init_seq))
@@ -398,7 +400,8 @@ class Simulation:
                 "next": int(k) + (op is running)} for op, k in self._operations]
         return {
             "version": __version__, "config": self.config.to_json(), "seed": int(self.seed),
-            "time": float(self.time), "wall_seconds": float(self.wall_seconds),
+            "spawn_key": list(self.spawn_key), "time": float(self.time),
+            "wall_seconds": float(self.wall_seconds),
             "rng_state": self.rng.bit_generator.state,
             "params": self.prm._asdict(), "derived": self.derived.to_dict(),
             "box": {"lx": self.box.lx, "lz": self.box.lz, "boundary": self.box.boundary},
@@ -419,6 +422,7 @@ class Simulation:
         sim.config = as_config(config) if config is not None else Config.from_dict(
             json.loads(ckpt["config"]))
         sim.seed = int(ckpt["seed"])
+        sim.spawn_key = tuple(int(k) for k in ckpt.get("spawn_key", ()))
         sim.start_meta = dict(ckpt["start_meta"])
         sim.derived = Derived(**ckpt["derived"])
         sim.rng = np.random.Generator(np.random.PCG64())
@@ -455,6 +459,15 @@ def _t_of_s(s, gamma):
     if gamma == 0:
         return s
     return -math.log1p(-gamma * s) / gamma if gamma * s < 1 else math.inf
+
+
+def seed_sequence(seed) -> np.random.SeedSequence:
+    """SeedSequence from an int >= 0 or a SeedSequence (ensemble member)."""
+    if isinstance(seed, np.random.SeedSequence):
+        return seed
+    if isinstance(seed, (bool, float)) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ConfigError(f"seed = {seed!r} is not allowed; allowed: an integer >= 0")
+    return np.random.SeedSequence(int(seed))
 
 
 def validate_state(state: State):

@@ -138,6 +138,8 @@ def test_python_api_checkpoint_roundtrip(tmp_path):
     assert all(np.array_equal(ref[k], got[k]) for k in ref)
     with pytest.raises(ValueError, match="operations"):
         evmd.Simulation.from_checkpoint(ckpt, operations=[])
+    # from_checkpoint bypasses __init__: it must set every attribute __init__ sets
+    assert set(vars(c)) == set(vars(a))
 
 
 def test_checkpoint_refused_inside_an_epoch():
