@@ -26,7 +26,7 @@ app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Event-driven MD of driven granular hard disks (evmd).")
 
 USER_ERRORS = (ConfigError, RunExistsError, RunFileError, SimulationError, FileNotFoundError,
-               RunBusyError, RunWriteError)
+               RunBusyError, RunWriteError, PermissionError)
 
 
 def _fail(exc) -> None:

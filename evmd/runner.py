@@ -31,6 +31,7 @@ from .checkpoint import remove_stale_tmp
 from .config import Config, ConfigError, as_config
 from .io import RUN_FILE, ObservableLog, RunData, RunFile, RunFileError, read_resume_point
 from .io import read_start_state
+from .observables import sample
 from .progress import ProgressReporter
 from .simulation import Simulation
 from .state import composition
@@ -61,9 +62,12 @@ def _locked(out: Path):
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
+        except BlockingIOError:
             raise RunBusyError(f"{out} is being written by another evmd process; wait for it "
                                f"or stop it first") from None
+        except OSError as exc:  # a file system without locks (some network file systems)
+            print(f"evmd: note: cannot lock {out} ({exc}); make sure only one evmd process "
+                  f"writes it", file=sys.stderr)
         yield
     finally:
         os.close(fd)
@@ -262,4 +266,9 @@ def _resume_locked(out, until, quiet, progress_interval, stream):
                       start_time=start, history=history)
     ops, log, traj = _operations(cfg, out, runfile, t_ckpt, extra, observables)
     sim = Simulation.from_checkpoint(ckpt, operations=ops, config=cfg)
+    fields = set(sample(sim))  # sampling only reads the state
+    if observables and fields != set(observables):
+        raise RunFileError(f"{old.path}: the stored observables ({', '.join(sorted(observables))}) "
+                           f"are not the ones this evmd samples ({', '.join(sorted(fields))}); "
+                           f"the run was written by another evmd version")
     return _drive(sim, runfile, log, traj, quiet, progress_interval, stream)

@@ -267,3 +267,15 @@ def test_ctrl_c_leaves_a_resumable_run(tmp_path):
     res = cli("resume", tmp_path / "r", "-q", "--no-summary")
     assert res.returncode == 0, res.stderr
     assert_bitwise(snapshot(tmp_path / "ref"), snapshot(tmp_path / "r"))
+
+
+def test_resume_refuses_other_observables(tmp_path):
+    """A run whose stored observables differ from what this evmd samples (another version)
+    is refused before anything runs, instead of mixing columns."""
+    evmd.run(with_run(DRIVEN["pair-walls"], 0.2, traj=0.0), tmp_path / "r")
+    with h5py.File(tmp_path / "r" / "run.h5", "r+") as h5:
+        h5["observables/old_field"] = h5["observables/time"][()]
+    before = (tmp_path / "r" / "run.h5").read_bytes()
+    with pytest.raises(evmd.RunFileError, match="another evmd version"):
+        evmd.resume(tmp_path / "r", until=0.4)
+    assert (tmp_path / "r" / "run.h5").read_bytes() == before
