@@ -196,17 +196,19 @@ def kill_experiment(cfg_file, out, rng, max_kills):
     """Launch `evmd run`, then `evmd resume` again and again, SIGKILLing each at a random
     moment, until ``max_kills`` kills or the run is complete; then resume to the end.
     Returns the number of kills (of processes still running)."""
-    kills = launches = 0
+    kills = launches = stalls = 0
+    scale = 1.0  # grows when kills keep landing before any progress (slow start-up under load)
     while kills < max_kills:
         launches += 1
         assert launches < 60
         fresh = not (out / "run.h5").exists()
+        t_before = -1.0 if fresh else RunData(out).time
         args = (["run", cfg_file, "--out", out] if fresh else ["resume", out]) + ["-q",
                                                                                   "--no-summary"]
         proc = subprocess.Popen([*EVMD, *map(str, args)], stdout=subprocess.DEVNULL,
                                 stderr=subprocess.PIPE, text=True)
         try:
-            proc.wait(timeout=rng.uniform(0.3, 3.0))
+            proc.wait(timeout=scale * rng.uniform(0.3, 3.0))
         except subprocess.TimeoutExpired:
             proc.send_signal(signal.SIGKILL)
             proc.wait()
@@ -215,8 +217,12 @@ def kill_experiment(cfg_file, out, rng, max_kills):
             assert proc.returncode == 0, proc.stderr.read()
         proc.stderr.close()
         if (out / "run.h5").exists():
-            if files_open(out).complete:
+            data = files_open(out)
+            if data.complete:
                 break
+            stalls = 0 if data.time > t_before else stalls + 1
+            if stalls >= 3:
+                scale, stalls = scale * 1.5, 0
     res = cli("resume", out, "-q", "--no-summary", timeout=300)
     assert res.returncode == 0, res.stderr
     assert RunData(out).complete
