@@ -79,8 +79,7 @@ def start_state(cfg: Config, rng) -> State:
     to LATTICE_LIMIT (melts in a few collisions per disk), and compression plus equilibration
     beyond; velocities Maxwellian at driving.temperature."""
     if cfg.system.initial:
-        from .prepare import load_member  # the ensemble file format lives there
-        return load_member(cfg.system.initial, cfg.system.member, cfg)
+        return load_start_state(cfg)
     eta = cfg.system.packing_fraction
     if eta > LATTICE_LIMIT:
         return prepare_state(cfg, rng)[0]
@@ -97,6 +96,52 @@ def start_state(cfg: Config, rng) -> State:
         method = "lattice"
     vel = maxwell_velocities(masses, cfg.driving.temperature, rng)
     return State(pos, vel, radii, masses, species, box, meta={"start": method})
+
+
+def load_start_state(cfg: Config) -> State:
+    """Member ``system.member`` of the file ``system.initial`` (prepared ensemble, evmd-state
+    file or finished run), checked against ``cfg``: composition (species, radii, masses in
+    order, fluid first, intruder last), boundary and box (to 1e-12). Prepared states get their
+    velocities rescaled to driving.temperature and their clocks and images reset (one ensemble
+    serves runs at any temperature); other files are used as stored. Raises ConfigError
+    naming the first mismatch."""
+    from .io import PREPARED_FORMAT, read_start_state
+
+    state, info = read_start_state(cfg.system.initial, cfg.system.member)
+    where = info["where"]
+    radii, masses, species = composition(cfg)
+    made = ""
+    fc = info.get("file_config")
+    if fc and "system" in fc:
+        made = (f"; the file was made with system.n = {fc['system']['n']}, intruder.enabled = "
+                f"{fc.get('intruder', {}).get('enabled')}")
+    if state.n != len(radii):
+        raise ConfigError(f"{where} holds {state.n} particles, the config {len(radii)} "
+                          f"(system.n = {cfg.system.n}, intruder.enabled = "
+                          f"{cfg.intruder.enabled}){made}")
+    for name, want, have in (("species", species, state.species), ("radii", radii, state.radii),
+                             ("masses", masses, state.masses)):
+        if not np.array_equal(want, have):
+            raise ConfigError(
+                f"{where}: particle {name} differ from the config's composition (check "
+                f"system.small_fraction, small/big radius and mass, intruder radius/mass)")
+    if state.box.boundary != cfg.system.boundary:
+        raise ConfigError(f"{where} has boundary {state.box.boundary!r}, the config "
+                          f"system.boundary = {cfg.system.boundary!r}")
+    box = make_box(cfg, radii)
+    for name, want, have in (("Lx", box.lx, state.box.lx), ("Lz", box.lz, state.box.lz)):
+        if not math.isclose(want, have, rel_tol=1e-12):
+            raise ConfigError(
+                f"{where} has box {name} = {have:.12g}, the config gives {want:.12g} (from "
+                f"system.packing_fraction = {cfg.system.packing_fraction} and aspect_ratio = "
+                f"{cfg.system.aspect_ratio})")
+    if info["format"] == PREPARED_FORMAT:
+        t_now = state.temperature()
+        if t_now > 0:
+            state.velocities *= math.sqrt(cfg.driving.temperature / t_now)
+        state.image[:] = 0
+        state.time = 0.0
+    return state
 
 
 # ----------------------------------------------------------------------------- compression
