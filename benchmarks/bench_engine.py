@@ -92,6 +92,12 @@ def main():
     for n in ns[:2]:
         cases.append(("driven+intruder F=10", n, 0.7,
                       case_config(n, 0.7, 0.9, 1.0, intruder_force=10.0, boundary="periodic-x")))
+    # the paper's density (compressed start states, evmd.packing); N = 20000
+    for label, eps, gamma, force, boundary in (
+            ("elastic", 1.0, 0.0, None, "periodic"),
+            ("eps0.9 g1 kicks", 0.9, 1.0, None, "periodic"),
+            ("driven+intruder F=10", 0.9, 1.0, 10.0, "periodic-x")):
+        cases.append((label, 20000, 0.8, case_config(20000, 0.8, eps, gamma, force, boundary)))
     widths = [22, 7, 5, 9, 9, 8, 6, 6, 6, 6, 6, 6, 7, 8]
     print(fmt_row(["case", "N", "eta", "events/s", "coll/s", "ns/coll", "coll%", "cross%",
                    "stale%", "kick%", "force%", "wall%", "B/part", "vs N=2k"], widths))
