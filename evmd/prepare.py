@@ -27,7 +27,6 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import json
-import math
 import os
 import tempfile
 from pathlib import Path
@@ -36,12 +35,12 @@ import h5py
 import numpy as np
 
 from . import __version__
-from .config import Config, ConfigError, as_config
-from .io import read_state, write_state
+from .config import ConfigError, as_config
+from .io import PREPARED_FORMAT, write_state
 from .packing import prepare_state
-from .state import State, composition, make_box
 
-FORMAT = "evmd-prepared"
+
+FORMAT = PREPARED_FORMAT
 PREPARED_FILE = "prepared.h5"
 
 
@@ -110,75 +109,3 @@ def prepare(config, out_dir, members: int = 1, root_seed: int | None = None,
             out.rmdir()
         raise
     return path
-
-
-def _open(path):
-    p = Path(path)
-    if p.is_dir():
-        p = p / PREPARED_FILE
-    if not p.exists():
-        raise ConfigError(f"system.initial = {str(path)!r}: the file does not exist")
-    try:
-        h5 = h5py.File(p, "r")
-    except OSError as exc:
-        raise ConfigError(f"system.initial = {str(path)!r} is not a readable HDF5 file "
-                          f"({exc})") from None
-    if h5.attrs.get("format") != FORMAT:
-        fmt = h5.attrs.get("format")
-        h5.close()
-        raise ConfigError(f"system.initial = {str(path)!r} is not an evmd prepared ensemble "
-                          f"(format attribute {fmt!r}; make one with `evmd prepare`)")
-    return h5
-
-
-def read_member(path, member: int = 0) -> tuple[State, dict]:
-    """Member ``member`` of a prepared file (or directory) as stored, and its attributes."""
-    with _open(path) as h5:
-        k = int(h5.attrs["members"])
-        if isinstance(member, bool) or not 0 <= int(member) < k:
-            raise ConfigError(f"system.member = {member!r} is not allowed; allowed: 0 <= member "
-                              f"< {k} (members in {str(path)!r})")
-        g = h5["members"][str(int(member))]
-        state = read_state(g)
-        attrs = dict(g.attrs)
-        attrs["file_config"] = h5.attrs["config"]
-    return state, attrs
-
-
-def load_member(path, member: int, cfg: Config) -> State:
-    """The start state of a run from member ``member`` of a prepared file: checked against
-    ``cfg`` (composition, box, boundary) and with velocities rescaled to driving.temperature.
-    Raises ConfigError naming the first mismatch."""
-    state, attrs = read_member(path, member)
-    where = f"system.initial = {str(path)!r} (member {member})"
-    radii, masses, species = composition(cfg)
-    fc = json.loads(attrs["file_config"])
-    if state.n != len(radii):
-        raise ConfigError(f"{where} holds {state.n} particles, the config {len(radii)} "
-                          f"(system.n = {cfg.system.n}, intruder.enabled = "
-                          f"{cfg.intruder.enabled}); the file was made with system.n = "
-                          f"{fc['system']['n']}, intruder.enabled = {fc['intruder']['enabled']}")
-    for name, want, have in (("species", species, state.species), ("radii", radii, state.radii),
-                             ("masses", masses, state.masses)):
-        if not np.array_equal(want, have):
-            raise ConfigError(
-                f"{where}: particle {name} differ from the config's composition (check "
-                f"system.small_fraction, small/big radius and mass, intruder radius/mass)")
-    if state.box.boundary != cfg.system.boundary:
-        raise ConfigError(f"{where} has boundary {state.box.boundary!r}, the config "
-                          f"system.boundary = {cfg.system.boundary!r}")
-    box = make_box(cfg, radii)
-    for name, want, have in (("Lx", box.lx, state.box.lx), ("Lz", box.lz, state.box.lz)):
-        if not math.isclose(want, have, rel_tol=1e-12):
-            raise ConfigError(
-                f"{where} has box {name} = {have:.12g}, the config gives {want:.12g} "
-                f"(file: packing_fraction = {fc['system']['packing_fraction']}, aspect_ratio = "
-                f"{fc['system']['aspect_ratio']}; config: {cfg.system.packing_fraction}, "
-                f"{cfg.system.aspect_ratio})")
-    t_now = state.temperature()
-    if t_now > 0:
-        state.velocities *= math.sqrt(cfg.driving.temperature / t_now)
-    state.image[:] = 0
-    state.time = 0.0
-    state.meta = {"start": "file", "initial": str(path), "member": int(member)}
-    return state

@@ -337,7 +337,7 @@ def test_prepare_file_provenance_and_start_from_it(tmp_path):
     run_cfg = cfg.replace(system={"initial": str(path), "member": 1},
                           driving={"temperature": 0.04})
     sim = evmd.Simulation(run_cfg, seed=1)
-    assert sim.start_meta["start"] == "file"
+    assert sim.start_meta["start"].startswith("file:")
     np.testing.assert_array_equal(sim.positions, stored)
     assert sim.state.temperature() == pytest.approx(0.04, rel=1e-12)
     sim.run(duration=0.2)
@@ -448,8 +448,9 @@ def test_bad_initial_files(tmp_path):
     junk.write_text("not hdf5")
     with pytest.raises(ConfigError, match="not a readable HDF5"):
         evmd.Simulation(cfg.replace(system={"initial": str(junk)}))
+    # a finished run is a valid start-state file, but this one does not match the config
     run_path = evmd.run({"system": {"n": 200}, "run": {"duration": 0.1}}, tmp_path / "run")
-    with pytest.raises(ConfigError, match="not an evmd prepared ensemble"):
+    with pytest.raises(ConfigError, match="holds 200 particles, the config 301"):
         evmd.Simulation(cfg.replace(system={"initial": str(run_path)}))
     with pytest.raises(ConfigError, match="members = 0"):
         prepare.prepare(cfg, tmp_path / "zero", members=0)
