@@ -38,17 +38,19 @@ def lattice_placement(radii, box: Box, rng, fixed_positions=None):
     area = box.area
     a = math.sqrt(2.0 * area / (math.sqrt(3.0) * n_free))
     for _ in range(200):
-        ncol = int(math.floor((box.lx - 2 * r_fluid * wall_x) / a)) + int(wall_x)
+        # rows are staggered by half a spacing (triangular lattice); between x walls the
+        # spacing leaves room for the shifted rows: r + (ncol - 1/2) dx = lx - r
+        ncol = int(math.floor((box.lx - 2 * r_fluid * wall_x) / a + 0.5 * wall_x))
         nrow = int(math.floor((box.lz - 2 * r_fluid * wall_z) / (a * math.sqrt(3) / 2))) + int(wall_z)
         if box.periodic_z and nrow % 2:
             nrow -= 1  # keep the triangular stacking periodic
         if ncol > 0 and nrow > 0:
-            dx = (box.lx - 2 * r_fluid * wall_x) / (ncol - wall_x) if ncol > wall_x else box.lx
+            dx = (box.lx - 2 * r_fluid) / (ncol - 0.5) if wall_x else box.lx / ncol
             dz = (box.lz - 2 * r_fluid * wall_z) / (nrow - wall_z) if nrow > wall_z else box.lz
-            x0 = r_fluid * wall_x + (0 if wall_x else 0.25 * dx)
+            x0 = r_fluid if wall_x else 0.25 * dx
             z0 = r_fluid * wall_z + (0 if wall_z else 0.5 * dz)
             jj, ii = np.meshgrid(np.arange(nrow), np.arange(ncol), indexing="ij")
-            shift = 0.5 * dx * (jj % 2) * (0 if wall_x else 1)
+            shift = 0.5 * dx * (jj % 2)
             sites = np.column_stack([(x0 + ii * dx + shift).ravel(), (z0 + jj * dz).ravel()])
             keep = np.ones(len(sites), dtype=bool)
             for i, (x, z) in fixed_positions.items():
@@ -92,7 +94,10 @@ def start_state(cfg: Config, rng) -> State:
         pos = random_placement(radii, box, rng, fixed)
         method = "random"
     else:
-        pos = lattice_placement(radii, box, rng, fixed)
+        try:
+            pos = lattice_placement(radii, box, rng, fixed)
+        except ConfigError:  # box shape or walls leave too few sites: compress instead
+            return prepare_state(cfg, rng)[0]
         method = "lattice"
     vel = maxwell_velocities(masses, cfg.driving.temperature, rng)
     return State(pos, vel, radii, masses, species, box, meta={"start": method})

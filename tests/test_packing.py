@@ -497,3 +497,17 @@ def test_compress_084_large(n, boundary, aspect, rate):
     assert pair_gaps(state).min() > 0.0
     assert wall_gaps(state) > 0.0
     assert abs(state.packing_fraction - 0.84) < 1e-12
+
+
+@pytest.mark.parametrize("boundary", ["periodic", "periodic-x", "walls"])
+@pytest.mark.parametrize("aspect", [0.5, 1.0, 5.0])
+def test_lattice_start_is_overlap_free(boundary, aspect):
+    """Regression: between x walls the lattice rows are not staggered, and the nearest-site
+    check used the staggered (triangular) distance, so walls-boundary lattice starts overlapped
+    (found by the LAMMPS crosscheck). Every boundary and aspect ratio must start clean."""
+    cfg = Config.from_dict({"system": {"n": 2000, "packing_fraction": 0.65, "boundary": boundary,
+                                       "aspect_ratio": aspect},
+                            "intruder": {"enabled": True}})
+    sim = evmd.Simulation(cfg)  # validate_state raises on any overlap
+    assert sim.start_meta["start"] == "lattice"
+    assert sim.min_gap()[0] > 0.0
