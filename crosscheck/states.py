@@ -4,42 +4,20 @@
   Lubachevsky-Stillinger compression beyond (evmd.packing, issue 4); ``initial`` hands a
   prepared ensemble file (`evmd prepare`) to evmd as ``[system] initial`` (replica r takes
   ``member = r``).
-* boundary "walls" below 0.70: evmd's triangular lattice overlaps there (its rectangular wall
-  variant checks the wrong neighbour distance), so if evmd's own start fails we place evmd's
-  periodic-x lattice (evmd.packing.lattice_placement) in a box shortened by one big-disk
-  diameter and shift it by one radius: no disk touches a wall or another disk.
 * if evmd cannot build a dense state (compression failed), NeedsDenseState: the cases report
   the point as skipped with the reason.
 """
 
 from __future__ import annotations
 
-import numpy as np
-
 import evmd
 from evmd.config import ConfigError
-from evmd.packing import lattice_placement
-from evmd.state import (INTRUDER, Box, State, composition, intruder_position, make_box,
-                        maxwell_velocities)
+from evmd.packing import LATTICE_LIMIT
+from evmd.state import State
 
 
 class NeedsDenseState(RuntimeError):
-    """The state point needs a compressed start state that is not available yet."""
-
-
-def _walls_lattice(cfg, rng) -> State:
-    radii, masses, species = composition(cfg)
-    box = make_box(cfg, radii)
-    r_fluid = float(radii[species != INTRUDER].max())
-    short = Box(box.lx - 2.0 * r_fluid, box.lz, "periodic-x")
-    fixed = {}
-    if cfg.intruder.enabled:
-        x, z = intruder_position(cfg, box)
-        fixed[len(radii) - 1] = (x - r_fluid, z)
-    pos = lattice_placement(radii, short, rng, fixed)
-    pos[:, 0] += r_fluid
-    vel = maxwell_velocities(masses, cfg.driving.temperature, rng)
-    return State(pos, vel, radii, masses, species, box, meta={"start": "lattice-walls"})
+    """evmd could not compress a start state for this (dense) state point."""
 
 
 def start_simulation(cfg, seed: int, initial=None, member: int = 0) -> "evmd.Simulation":
@@ -51,20 +29,11 @@ def start_simulation(cfg, seed: int, initial=None, member: int = 0) -> "evmd.Sim
     try:
         return evmd.Simulation(cfg, seed=seed)
     except ConfigError as exc:
-        eta = cfg.system.packing_fraction
-        if "compress" in str(exc) and eta > 0.69:
-            raise NeedsDenseState(
-                f"packing fraction {eta}: evmd could not build a compressed start state; "
-                f"pass a prepared one (initial=FILE, CLI --initial) ({exc})") from None
-        if cfg.system.boundary != "walls":
-            raise
-    rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(2)[0])
-    try:
-        state = _walls_lattice(cfg, rng)
-    except ConfigError as exc:
-        raise NeedsDenseState(f"walls lattice start failed at eta = "
-                              f"{cfg.system.packing_fraction} ({exc})") from None
-    return evmd.Simulation(cfg, seed=seed, state=state)
+        if cfg.system.packing_fraction <= LATTICE_LIMIT or cfg.system.initial:
+            raise  # a genuine configuration error, not a missing dense state
+        raise NeedsDenseState(
+            f"packing fraction {cfg.system.packing_fraction}: evmd could not compress a start "
+            f"state; pass a prepared one (initial=FILE, CLI --initial) ({exc})") from None
 
 
 def equilibrated_state(cfg, seed: int, duration: float, initial=None, member: int = 0) -> State:
