@@ -96,10 +96,16 @@ def mpi_command(nprocs: int, *lmp_args) -> list[str]:
 
 
 def input_dir() -> Path:
-    """Directory of the parameterised LAMMPS inputs (lammps_inputs/): the source tree next to
-    this package, or a copy installed inside it (crosscheck/lammps_inputs)."""
+    """Directory of the parameterised LAMMPS inputs (lammps_inputs/): the installed package
+    ``lammps_inputs`` (package data), else the source tree next to this package."""
+    import importlib.util
+
     here = Path(__file__).resolve().parent
-    for cand in (here.parent / "lammps_inputs", here / "lammps_inputs"):
+    cands = [here.parent / "lammps_inputs"]
+    spec = importlib.util.find_spec("lammps_inputs")
+    if spec is not None and spec.origin:
+        cands.insert(0, Path(spec.origin).parent)
+    for cand in cands:
         if (cand / "disks.in").exists():
             return cand
     raise FileNotFoundError(
