@@ -158,8 +158,9 @@ class Simulation:
         SeedSequence (``SeedSequence(root).spawn(K)[k]``); its entropy and spawn key are kept
         as provenance (``seed``, ``spawn_key``).
     state : State, optional
-        Start state; default: built from the config (random placement, Maxwellian velocities
-        at ``driving.temperature``).
+        Start state; default: ``evmd.packing.start_state`` (the file ``[system] initial``, or
+        random placement, a lattice or Lubachevsky-Stillinger compression by packing
+        fraction, with Maxwellian velocities at ``driving.temperature``).
     """
 
     def __init__(self, config=None, seed=None, state: State | None = None):
