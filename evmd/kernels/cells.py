@@ -9,7 +9,7 @@ cells (``winx``, ``winz`` cells either side). Crossing times come from dynamics.
 import numpy as np
 
 from .dynamics import boundary_crossing_ds
-from .layout import CELL, IMAGE_X, IMAGE_Z, LARGE, NXT, PRV, X, Z
+from .layout import CELL, IMAGE_X, IMAGE_Z, LARGE, NXT, PRV, RADIUS, UX, UZ, X, Z
 from ._jit import kernel
 
 INF = np.inf
@@ -88,6 +88,32 @@ def wrap(k, nc):
     if k >= nc:
         return k - nc
     return k
+
+
+@kernel(inline=True)
+def scan_block(pf, pi, head, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, best, bestj, pair_delay):
+    """Earliest contact of disk i (streamed to s) with the disks of a block of cells (ranges
+    from cell_range / new_strip). ``pair_delay(pf, prm, j, s, xi, zi, uxi, uzi, ri)`` is the
+    dynamics' contact-delay primitive (engine: rescaled free flight, growth: growing disks);
+    numba specialises and inlines it per caller."""
+    xi = pf[i, X]
+    zi = pf[i, Z]
+    uxi = pf[i, UX]
+    uzi = pf[i, UZ]
+    ri = pf[i, RADIUS]
+    for kz in range(zlo, zhi + 1):
+        cz = wrap(kz, prm.ncz) if zw else kz
+        for kx in range(xlo, xhi + 1):
+            cx = wrap(kx, prm.ncx) if xw else kx
+            j = head[cx + prm.ncx * cz]
+            while j >= 0:
+                if j != i:
+                    d = pair_delay(pf, prm, j, s, xi, zi, uxi, uzi, ri)
+                    if d < best:
+                        best = d
+                        bestj = j
+                j = pi[j, NXT]
+    return best, bestj
 
 
 @kernel

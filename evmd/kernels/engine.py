@@ -21,7 +21,7 @@ import numpy as np
 from . import calendar
 from .boundaries import minimum_image, reflect
 from .cells import build as build_cells
-from .cells import cell_range, crossing_ds, move_to_neighbour, new_strip, wrap
+from .cells import cell_range, crossing_ds, move_to_neighbour, new_strip, scan_block
 from .driving import apply_impulse, choose_partner
 from .dynamics import decay, event_s, pair_contact_ds, s_of_t, stream, t_of_s, wall_contact_ds
 from .interactions import collide, wall_restitution_for
@@ -29,7 +29,7 @@ from .layout import (
     C_COLLISIONS, C_CROSSINGS, C_EVENTS, C_FORCE_KICKS, C_GUARDED, C_KICK_FALLBACK, C_KICKS,
     C_STALE, C_WALL, CELL, COLL_S, COUNT, CROSS_DIR, CROSS_S, F_FORCE_IMPULSE_X,
     F_FORCE_IMPULSE_Z, F_KICK_ENERGY, F_VIRIAL, F_WALL_IMPULSE, FORCE_S, FORCE_T,
-    KICK_S, KICK_T, LARGE, LAST_COLL, MASS, NO_PARTNER, NXT, PARTNER, PCOUNT, RADIUS,
+    KICK_S, KICK_T, LARGE, LAST_COLL, MASS, NO_PARTNER, PARTNER, PCOUNT, RADIUS,
     SCLOCK, SPECIES, ST_BUDGET, ST_DONE, ST_NAN, ST_WATCHDOG, UX, UZ, WALL_XHI, WALL_XLO,
     WALL_ZHI, WALL_ZLO, X, Z,
 )
@@ -47,29 +47,6 @@ def _pair_ds(pf, prm, j, s, xi, zi, uxi, uzi, ri):
     dx = minimum_image(xi - (pf[j, X] + pf[j, UX] * dsj), prm.lx, prm.periodic_x)
     dz = minimum_image(zi - (pf[j, Z] + pf[j, UZ] * dsj), prm.lz, prm.periodic_z)
     return pair_contact_ds(dx, dz, uxi - pf[j, UX], uzi - pf[j, UZ], ri + pf[j, RADIUS])
-
-
-@kernel(inline=True)
-def _scan(pf, pi, head, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, best, bestj):
-    """Earliest contact of i (streamed to s) with the disks in a block of cells."""
-    xi = pf[i, X]
-    zi = pf[i, Z]
-    uxi = pf[i, UX]
-    uzi = pf[i, UZ]
-    ri = pf[i, RADIUS]
-    for kz in range(zlo, zhi + 1):
-        cz = wrap(kz, prm.ncz) if zw else kz
-        for kx in range(xlo, xhi + 1):
-            cx = wrap(kx, prm.ncx) if xw else kx
-            j = head[cx + prm.ncx * cz]
-            while j >= 0:
-                if j != i:
-                    ds = _pair_ds(pf, prm, j, s, xi, zi, uxi, uzi, ri)
-                    if ds < best:
-                        best = ds
-                        bestj = j
-                j = pi[j, NXT]
-    return best, bestj
 
 
 @kernel(inline=True)
@@ -130,7 +107,8 @@ def predict(pf, pi, tkey, tree, head, large_ids, prm, i, s):
     wz = prm.winz if large else 1
     xlo, xhi, xw = cell_range(c % prm.ncx, wx, prm.ncx, prm.periodic_x)
     zlo, zhi, zw = cell_range(c // prm.ncx, wz, prm.ncz, prm.periodic_z)
-    best, bestj = _scan(pf, pi, head, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, best, bestj)
+    best, bestj = scan_block(pf, pi, head, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, best, bestj,
+                             _pair_ds)
     for j in large_ids:
         if j != i:
             ds = _pair_ds(pf, prm, j, s, x, z, pf[i, UX], pf[i, UZ], r)
@@ -159,7 +137,8 @@ def _predict_after_crossing(pf, pi, tkey, tree, head, prm, i, s, d):
         xlo, xhi, xw = cell_range(cx, wx, prm.ncx, prm.periodic_x)
         zlo, zhi, zw = new_strip(cz, 1 if d == 3 else -1, wz, prm.ncz, prm.periodic_z)
     if xlo <= xhi and zlo <= zhi:
-        best, bestj = _scan(pf, pi, head, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, INF, NO_PARTNER)
+        best, bestj = scan_block(pf, pi, head, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, INF,
+                                 NO_PARTNER, _pair_ds)
         if event_s(s, best, prm.gamma) < pf[i, COLL_S]:
             _store_collision(pf, pi, prm, i, s, best, bestj)
     _store_crossing(pf, pi, prm, i, s)

@@ -30,11 +30,11 @@ import numpy as np
 from . import calendar
 from .boundaries import minimum_image
 from .cells import build as build_cells
-from .cells import cell_range, crossing_ds, move_to_neighbour, new_strip, wrap
+from .cells import cell_range, crossing_ds, move_to_neighbour, new_strip, scan_block
 from .dynamics import position_at, stream
 from .layout import (
     C_COLLISIONS, C_CROSSINGS, C_EVENTS, C_STALE, C_WALL, CELL, COLL_S, COUNT, CROSS_DIR,
-    CROSS_S, INV_MASS, LARGE, MASS, NO_PARTNER, NXT, PARTNER, PCOUNT, RADIUS, SCLOCK, ST_BUDGET,
+    CROSS_S, INV_MASS, LARGE, MASS, NO_PARTNER, PARTNER, PCOUNT, RADIUS, SCLOCK, ST_BUDGET,
     ST_DONE, ST_NAN, UX, UZ, WALL_XHI, WALL_XLO, WALL_ZHI, WALL_ZLO, X, Z,
 )
 from ._jit import kernel
@@ -132,29 +132,6 @@ def _pair_dt(pf, gp, j, t, xi, zi, uxi, uzi, ri):
 
 
 @kernel(inline=True)
-def _scan(pf, pi, head, gp, i, t, xlo, xhi, xw, zlo, zhi, zw, best, bestj):
-    """Earliest contact of i (streamed to t) with the disks in a block of cells."""
-    xi = pf[i, X]
-    zi = pf[i, Z]
-    uxi = pf[i, UX]
-    uzi = pf[i, UZ]
-    ri = pf[i, RADIUS]
-    for kz in range(zlo, zhi + 1):
-        cz = wrap(kz, gp.ncz) if zw else kz
-        for kx in range(xlo, xhi + 1):
-            cx = wrap(kx, gp.ncx) if xw else kx
-            j = head[cx + gp.ncx * cz]
-            while j >= 0:
-                if j != i:
-                    dt = _pair_dt(pf, gp, j, t, xi, zi, uxi, uzi, ri)
-                    if dt < best:
-                        best = dt
-                        bestj = j
-                j = pi[j, NXT]
-    return best, bestj
-
-
-@kernel(inline=True)
 def _store(pf, pi, tkey, tree, gp, i, t, best, bestj):
     pf[i, COLL_S] = t + best
     pi[i, PARTNER] = bestj if best < INF else NO_PARTNER
@@ -191,7 +168,8 @@ def predict(pf, pi, tkey, tree, head, large_ids, gp, i, t):
     wz = gp.winz if large else 1
     xlo, xhi, xw = cell_range(c % gp.ncx, wx, gp.ncx, gp.periodic_x)
     zlo, zhi, zw = cell_range(c // gp.ncx, wz, gp.ncz, gp.periodic_z)
-    best, bestj = _scan(pf, pi, head, gp, i, t, xlo, xhi, xw, zlo, zhi, zw, best, bestj)
+    best, bestj = scan_block(pf, pi, head, gp, i, t, xlo, xhi, xw, zlo, zhi, zw, best, bestj,
+                             _pair_dt)
     for j in large_ids:
         if j != i:
             dt = _pair_dt(pf, gp, j, t, x, z, pf[i, UX], pf[i, UZ], r)
@@ -221,8 +199,8 @@ def _predict_after_crossing(pf, pi, tkey, tree, head, gp, i, t, d):
     bestj = pi[i, PARTNER]
     pcount = pi[i, PCOUNT]
     if xlo <= xhi and zlo <= zhi:
-        best2, bestj2 = _scan(pf, pi, head, gp, i, t, xlo, xhi, xw, zlo, zhi, zw, INF,
-                              NO_PARTNER)
+        best2, bestj2 = scan_block(pf, pi, head, gp, i, t, xlo, xhi, xw, zlo, zhi, zw, INF,
+                                    NO_PARTNER, _pair_dt)
         if best2 < best:
             best = best2
             bestj = bestj2
