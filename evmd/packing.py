@@ -204,23 +204,24 @@ def _growth_world(pos, vel, radii, masses, pinned, large, box, w_min):
                 f"box length L{axis} = {length:.4g} holds {nc} cell(s) of width >= {w_min:.4g}; "
                 f"the compression needs at least {need} on a periodic axis (increase system.n "
                 f"or change system.aspect_ratio)")
-    pf = np.zeros((n, L.NF))
+    pf = L.rows(n, L.NF, np.float64)
     pf[:, L.X:L.Z + 1] = pos
     pf[:, L.UX:L.UZ + 1] = vel
     pf[:, L.RADIUS] = radii
     pf[:, L.MASS] = masses
     pf[:, L.INV_MASS] = np.where(pinned, 0.0, 1.0 / masses)
-    pf[:, L.COLL_S] = np.inf
-    pf[:, L.CROSS_S] = np.inf
-    pf[:, L.KICK_S] = np.inf
-    pf[:, L.FORCE_S] = np.inf
-    pi = np.zeros((n, L.NI), dtype=np.int64)
+    pe = L.rows(n, L.NE, np.float64)
+    pe[:, L.COLL_S] = np.inf
+    pe[:, L.CROSS_S] = np.inf
+    pe[:, L.KICK_S] = np.inf
+    pe[:, L.FORCE_S] = np.inf
+    pi = L.rows(n, L.NI, L.WORLD_DTYPES["pi"])
     pi[:, L.LARGE] = large
     pi[:, L.PARTNER] = L.NO_PARTNER
     w = L.World(
-        pf=pf, pi=pi, tkey=np.full(calendar.tree_size(n), np.inf),
-        tree=np.zeros(calendar.tree_size(n), dtype=np.int64),
+        pf=pf, pe=pe, pi=pi, cal=calendar.new(n),
         head=np.full(ncx * ncz, -1, dtype=np.int64),
+        link=L.new_link(n),
         large_ids=np.flatnonzero(large).astype(np.int64), force=np.zeros((1, 2)),
         counters=np.zeros(L.N_COUNTERS, dtype=np.int64), accum=np.zeros(L.N_ACCUMULATORS),
         pairs=np.zeros((L.N_SPECIES, L.N_SPECIES), dtype=np.int64))

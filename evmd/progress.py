@@ -20,7 +20,7 @@ from .kernels.layout import C_EVENTS
 def simulated_time(sim) -> float:
     """Simulated time reached by a running simulation [time] (inside an epoch: the time of
     the next pending event, which the loop has not passed yet)."""
-    s_next = float(sim.w.tkey[1])  # calendar root: earliest pending event, rescaled time
+    s_next = float(sim.w.cal[2])  # calendar root: earliest pending event, rescaled time
     if not math.isfinite(s_next) or s_next <= 0.0:
         return sim.time
     dt = float(t_of_s_np(s_next, sim.prm.gamma))

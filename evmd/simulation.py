@@ -215,30 +215,31 @@ class Simulation:
             tc_s=float(s_of_t(tc, d.friction)), guard_velocity=float(vg), kick_mode=kick_mode,
             kick_amplitude=float(der.kick_amplitude), kick_mean_interval=float(mean_interval),
             kick_range=float(cfg.driving.kick_range), force_interval=float(der.force_interval))
-        pf = np.zeros((n, L.NF))
+        pf = L.rows(n, L.NF, np.float64)
         pf[:, L.X:L.Z + 1] = state.positions
         pf[:, L.UX:L.UZ + 1] = state.velocities
         pf[:, L.RADIUS] = state.radii
         pf[:, L.MASS] = state.masses
         pf[:, L.INV_MASS] = 1.0 / state.masses
-        pf[:, L.LAST_COLL] = -np.inf
-        pf[:, L.KICK_T] = np.inf
+        pe = L.rows(n, L.NE, np.float64)
+        pe[:, L.LAST_COLL] = -np.inf
+        pe[:, L.KICK_T] = np.inf
         if kick_mode:
             k = np.flatnonzero(kickable)
-            pf[k, L.KICK_T] = mean_interval * self.rng.standard_exponential(len(k))
-        pf[:, L.FORCE_T] = np.inf
+            pe[k, L.KICK_T] = mean_interval * self.rng.standard_exponential(len(k))
+        pe[:, L.FORCE_T] = np.inf
         # force kicks at (k - 1/2) Delta t: the midpoint rule, exact impulse F t at t = k Delta t
-        pf[np.any(force != 0.0, axis=1), L.FORCE_T] = 0.5 * der.force_interval
-        pi = np.zeros((n, L.NI), dtype=np.int64)
+        pe[np.any(force != 0.0, axis=1), L.FORCE_T] = 0.5 * der.force_interval
+        pi = L.rows(n, L.NI, L.WORLD_DTYPES["pi"])
         pi[:, L.SPECIES] = state.species
         pi[:, L.IMAGE_X:L.IMAGE_Z + 1] = state.image
         pi[:, L.LARGE] = large
         pi[:, L.KICKABLE] = kickable
         pi[:, L.PARTNER] = L.NO_PARTNER
         self.w = World(
-            pf=pf, pi=pi, tkey=np.full(calendar.tree_size(n), np.inf),
-            tree=np.zeros(calendar.tree_size(n), dtype=np.int64),
+            pf=pf, pe=pe, pi=pi, cal=calendar.new(n),
             head=np.full(der.ncx * der.ncz, -1, dtype=np.int64),
+            link=L.new_link(n),
             large_ids=np.flatnonzero(large).astype(np.int64), force=force,
             counters=np.zeros(L.N_COUNTERS, dtype=np.int64), accum=np.zeros(L.N_ACCUMULATORS),
             pairs=np.zeros((L.N_SPECIES, L.N_SPECIES), dtype=np.int64))
@@ -411,7 +412,8 @@ class Simulation:
         ops = [{"type": type(op).__name__, "interval": float(op.interval),
                 "next": int(k) + (op is running)} for op, k in self._operations]
         return {
-            "version": __version__, "config": self.config.to_json(), "seed": int(self.seed),
+            "version": __version__, "layout": L.LAYOUT_VERSION,
+            "config": self.config.to_json(), "seed": int(self.seed),
             "spawn_key": list(self.spawn_key), "time": float(self.time),
             "wall_seconds": float(self.wall_seconds),
             "rng_state": self.rng.bit_generator.state,
@@ -430,6 +432,12 @@ class Simulation:
         ``config`` replaces the stored one (only [run]/[output] may differ, e.g. a longer run)."""
         from .state import Box
 
+        layout = int(ckpt.get("layout", 1))
+        if layout != L.LAYOUT_VERSION:
+            raise ValueError(
+                f"checkpoint layout = {layout} (written by evmd {ckpt.get('version', '?')}), "
+                f"this evmd uses layout {L.LAYOUT_VERSION}: resume it with the evmd version "
+                f"that wrote it, or start the run again")
         sim = cls.__new__(cls)
         sim.config = as_config(config) if config is not None else Config.from_dict(
             json.loads(ckpt["config"]))
@@ -442,11 +450,14 @@ class Simulation:
         sim.time = float(ckpt["time"])
         sim.box = Box(**ckpt["box"])
         sim.prm = Params(**ckpt["params"])
-        template = {"pf": np.float64, "tkey": np.float64, "force": np.float64, "accum": np.float64}
         arrays = {}
         for name in World._fields:
-            a = np.ascontiguousarray(ckpt["world"][name], dtype=template.get(name, np.int64))
-            arrays[name] = a.copy() if not a.flags.writeable else a
+            a = np.asarray(ckpt["world"][name], dtype=L.WORLD_DTYPES[name])
+            if a.ndim == 2:
+                a = L.rows(*a.shape, a.dtype, fill=a)
+            else:
+                a = np.array(a, copy=True)
+            arrays[name] = a
         sim.w = World(**arrays)
         sim._operations = []
         sim.wall_seconds = float(ckpt["wall_seconds"])

@@ -55,7 +55,7 @@ class KernelStepper:
     def next_physical(self, max_steps=100_000):
         w, prm = self.sim.w, self.sim.prm
         for _ in range(max_steps):
-            i, s = int(w.tree[1]), float(w.tkey[1])
+            i, s = int(w.cal[3]), float(w.cal[2])
             if not s < self.s_end:
                 engine.rebase(w, prm, self.s_end)
                 self.t_epoch += self.epoch

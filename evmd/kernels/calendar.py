@@ -1,75 +1,88 @@
 """Event calendar: a complete binary tournament tree over one key per particle.
 
 Each particle owns exactly one scheduled event (the earliest of its collision, cell crossing,
-kick and force kick). ``tkey`` and ``tree`` have 2P entries (P the smallest power of two >= N):
-leaf P+i holds particle i's event time and index; internal node k holds the earlier of its
-two children (winner key in tkey[k], winner index in tree[k]). Next event: O(1) (node 1).
+kick and force kick). The tree is one float64 array ``cal`` of 2P (time, winner) pairs (P the
+smallest power of two >= N): node k is cal[2k] (time), cal[2k+1] (winner); leaf P+i is particle
+i; internal node k holds the earlier of its two children. Winners are stored as
+floats (exact below 2^53) so that a node's two children, time and winner, share one 32-byte
+block of one cache line: a climb touches one line per level. Next event: O(1) (node 1).
 Changing a key is O(log N) in the worst case, but the climb stops at the first node whose
-winner is unchanged, so a typical update touches a few levels. Keys sit in the nodes, so the
-climb reads contiguous pairs without indirection.
+winner is unchanged, so a typical update touches a few levels.
 """
 
 import numpy as np
+
+from .layout import rows
 from ._jit import kernel
 
 
 def tree_size(n):
-    """Length of the tree arrays for n particles."""
+    """Number of nodes for n particles (``cal`` has twice as many entries)."""
     p = 1
     while p < max(n, 1):
         p *= 2
     return 2 * p
 
 
+def new(n):
+    """An empty calendar for n particles (cache-line aligned; all times +inf)."""
+    cal = rows(tree_size(n), 2, np.float64, fill=np.inf)
+    cal[:, 1] = 0.0
+    return cal.reshape(-1)
+
+
 @kernel
-def build(tkey, tree, n):
-    """Rebuild all internal nodes from the leaf keys (padding leaves get +inf)."""
-    p = tree.shape[0] // 2
+def build(cal, n):
+    """Rebuild all internal nodes from the leaf times (padding leaves get +inf)."""
+    p = cal.shape[0] // 4
     for leaf in range(p):
-        tree[p + leaf] = leaf
+        cal[2 * (p + leaf) + 1] = leaf
         if leaf >= n:
-            tkey[p + leaf] = np.inf
+            cal[2 * (p + leaf)] = np.inf
     for k in range(p - 1, 0, -1):
-        a = 2 * k
-        b = a + 1
-        if tkey[a] <= tkey[b]:
-            tkey[k] = tkey[a]
-            tree[k] = tree[a]
+        a = 4 * k
+        if cal[a] <= cal[a + 2]:
+            cal[2 * k] = cal[a]
+            cal[2 * k + 1] = cal[a + 1]
         else:
-            tkey[k] = tkey[b]
-            tree[k] = tree[b]
+            cal[2 * k] = cal[a + 2]
+            cal[2 * k + 1] = cal[a + 3]
 
 
 @kernel(inline=True)
-def update(tkey, tree, i, key):
-    """Set particle i's key and restore the tournament above it."""
-    p = tree.shape[0] // 2
-    k = p + i
-    tkey[k] = key
+def set_leaf(cal, i, key):
+    """Set particle i's time without restoring the tree (call build afterwards)."""
+    cal[cal.shape[0] // 2 + 2 * i] = key
+
+
+@kernel(inline=True)
+def update(cal, i, key):
+    """Set particle i's time and restore the tournament above it."""
+    k = cal.shape[0] // 4 + i
+    cal[2 * k] = key
     k >>= 1
     while k >= 1:
-        a = 2 * k
-        b = a + 1
-        if tkey[a] <= tkey[b]:
-            kk = tkey[a]
-            ww = tree[a]
+        a = 4 * k  # children 2k, 2k+1: (time, winner) at a..a+3
+        if cal[a] <= cal[a + 2]:
+            kk = cal[a]
+            ww = cal[a + 1]
         else:
-            kk = tkey[b]
-            ww = tree[b]
-        if tree[k] == ww and tkey[k] == kk:
+            kk = cal[a + 2]
+            ww = cal[a + 3]
+        if cal[2 * k + 1] == ww and cal[2 * k] == kk:
             break
-        tkey[k] = kk
-        tree[k] = ww
+        cal[2 * k] = kk
+        cal[2 * k + 1] = ww
         k >>= 1
 
 
 @kernel(inline=True)
-def key_of(tkey, tree, i):
+def key_of(cal, i):
     """Scheduled time of particle i."""
-    return tkey[tree.shape[0] // 2 + i]
+    return cal[cal.shape[0] // 2 + 2 * i]
 
 
 @kernel(inline=True)
-def top(tkey, tree):
+def top(cal):
     """(index, time) of the earliest event."""
-    return tree[1], tkey[1]
+    return int(cal[3]), cal[2]

@@ -16,26 +16,26 @@ INF = np.inf
 
 
 @kernel(inline=True)
-def insert(pi, head, i, c):
+def insert(pi, head, link, i, c):
     h = head[c]
-    pi[i, NXT] = h
-    pi[i, PRV] = -1
+    link[i, NXT] = h
+    link[i, PRV] = -1
     if h >= 0:
-        pi[h, PRV] = i
+        link[h, PRV] = i
     head[c] = i
     pi[i, CELL] = c
 
 
 @kernel(inline=True)
-def remove(pi, head, i):
-    p = pi[i, PRV]
-    n = pi[i, NXT]
+def remove(pi, head, link, i):
+    p = link[i, PRV]
+    n = link[i, NXT]
     if p >= 0:
-        pi[p, NXT] = n
+        link[p, NXT] = n
     else:
         head[pi[i, CELL]] = n
     if n >= 0:
-        pi[n, PRV] = p
+        link[n, PRV] = p
 
 
 @kernel(inline=True)
@@ -91,7 +91,7 @@ def wrap(k, nc):
 
 
 @kernel(inline=True)
-def scan_block(pf, pi, head, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, best, bestj, pair_delay):
+def scan_block(pf, pi, head, link, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, best, bestj, pair_delay):
     """Earliest contact of disk i (streamed to s) with the disks of a block of cells (ranges
     from cell_range / new_strip). ``pair_delay(pf, prm, j, s, xi, zi, uxi, uzi, ri)`` is the
     dynamics' contact-delay primitive (engine: rescaled free flight, growth: growing disks);
@@ -112,12 +112,12 @@ def scan_block(pf, pi, head, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, best, bestj,
                     if d < best:
                         best = d
                         bestj = j
-                j = pi[j, NXT]
+                j = link[j, NXT]
     return best, bestj
 
 
 @kernel
-def build(pf, pi, head, prm):
+def build(pf, pi, head, link, prm):
     """Fill the lists from positions (all particles at the same time)."""
     head[:] = -1
     for i in range(pf.shape[0]):
@@ -125,10 +125,10 @@ def build(pf, pi, head, prm):
         cz = coord_to_cell(pf[i, Z], prm.wz, prm.ncz)
         if pi[i, LARGE]:
             pi[i, CELL] = cx + prm.ncx * cz
-            pi[i, NXT] = -1
-            pi[i, PRV] = -1
+            link[i, NXT] = -1
+            link[i, PRV] = -1
         else:
-            insert(pi, head, i, cx + prm.ncx * cz)
+            insert(pi, head, link, i, cx + prm.ncx * cz)
 
 
 @kernel(inline=True)
@@ -153,7 +153,7 @@ def crossing_ds(x, z, ux, uz, c, prm):
 
 
 @kernel(inline=True)
-def move_to_neighbour(pf, pi, head, prm, i, d):
+def move_to_neighbour(pf, pi, head, link, prm, i, d):
     """Move particle i (streamed to its crossing) into the neighbouring cell in direction d
     (0:-x 1:+x 2:-z 3:+z), wrapping position and image counter across a periodic edge.
     Large particles only update their cell index (they are not in the lists)."""
@@ -188,5 +188,5 @@ def move_to_neighbour(pf, pi, head, prm, i, d):
     if pi[i, LARGE]:
         pi[i, CELL] = nc
     else:
-        remove(pi, head, i)
-        insert(pi, head, i, nc)
+        remove(pi, head, link, i)
+        insert(pi, head, link, i, nc)

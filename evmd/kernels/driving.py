@@ -28,7 +28,7 @@ def _gap(pf, prm, i, j, s):
 
 
 @kernel
-def _neighbours(pf, pi, head, large_ids, prm, i, s, gap_max, pick):
+def _neighbours(pf, pi, head, link, large_ids, prm, i, s, gap_max, pick):
     """Kickable disks near i with gap < gap_max: their number if pick < 0, else the pick-th."""
     c = pi[i, CELL]
     wx = prm.winx if pi[i, LARGE] else 1
@@ -46,7 +46,7 @@ def _neighbours(pf, pi, head, large_ids, prm, i, s, gap_max, pick):
                     if n == pick:
                         return j
                     n += 1
-                j = pi[j, NXT]
+                j = link[j, NXT]
     for j in large_ids:
         if j != i and pi[j, KICKABLE] and _gap(pf, prm, i, j, s) < gap_max:
             if n == pick:
@@ -56,16 +56,16 @@ def _neighbours(pf, pi, head, large_ids, prm, i, s, gap_max, pick):
 
 
 @kernel
-def choose_partner(pf, pi, head, large_ids, prm, i, s, rng):
+def choose_partner(pf, pi, head, link, large_ids, prm, i, s, rng):
     """Partner of a pair kick started by i; second value: True if the fallback was used.
     (Uniform integers from rng.random(): numba's Generator.integers allocates per call.)"""
-    n = _neighbours(pf, pi, head, large_ids, prm, i, s, prm.kick_range, -1)
+    n = _neighbours(pf, pi, head, link, large_ids, prm, i, s, prm.kick_range, -1)
     if n > 0:
-        return _neighbours(pf, pi, head, large_ids, prm, i, s, prm.kick_range, min(int(rng.random() * n), n - 1)), False
+        return _neighbours(pf, pi, head, link, large_ids, prm, i, s, prm.kick_range, min(int(rng.random() * n), n - 1)), False
     # No disk within kick_range (dilute): any kickable disk of the scanned cells, else anyone.
-    n = _neighbours(pf, pi, head, large_ids, prm, i, s, 1e300, -1)
+    n = _neighbours(pf, pi, head, link, large_ids, prm, i, s, 1e300, -1)
     if n > 0:
-        return _neighbours(pf, pi, head, large_ids, prm, i, s, 1e300, min(int(rng.random() * n), n - 1)), True
+        return _neighbours(pf, pi, head, link, large_ids, prm, i, s, 1e300, min(int(rng.random() * n), n - 1)), True
     nt = pf.shape[0]
     while True:
         j = min(int(rng.random() * nt), nt - 1)
@@ -74,7 +74,7 @@ def choose_partner(pf, pi, head, large_ids, prm, i, s, rng):
 
 
 @kernel(inline=True)
-def apply_impulse(pf, pi, prm, i, s, dpx, dpz):
+def apply_impulse(pf, pi, link, prm, i, s, dpx, dpz):
     """Add a true momentum change (dpx, dpz) to particle i (streamed to s).
     Returns the kinetic energy injected (true velocities)."""
     f = decay(s, prm.gamma)
@@ -84,5 +84,5 @@ def apply_impulse(pf, pi, prm, i, s, dpx, dpz):
     duz = dpz * pf[i, INV_MASS] / f
     pf[i, UX] = ux + dux
     pf[i, UZ] = uz + duz
-    pi[i, COUNT] += 1
+    link[i, COUNT] += 1
     return 0.5 * pf[i, MASS] * f * f * (dux * (2.0 * ux + dux) + duz * (2.0 * uz + duz))

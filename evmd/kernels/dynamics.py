@@ -100,18 +100,18 @@ def pair_contact_ds(dx, dz, dux, duz, sigma):
     ds = c / (-b + sqrt(b^2 - a c)), c = dr^2 - sigma^2, b = dr.du < 0: no cancellation for
     near-contact pairs. Overlapping (c <= 0) and approaching: 0 (collide at once).
     Receding (b >= 0): inf, whether overlapping or not.
+
+    Written without branches: about half the neighbours recede, at random, so a branch on b
+    is mispredicted about every other test; computing the root anyway and selecting is
+    cheaper. Valid results are bitwise those of the branching form.
     """
     b = dx * dux + dz * duz
-    if b >= 0.0:
-        return INF
     c = dx * dx + dz * dz - sigma * sigma
-    if c <= 0.0:
-        return 0.0
     a = dux * dux + duz * duz
     disc = b * b - a * c
-    if disc <= 0.0:
-        return INF
-    return c / (-b + math.sqrt(disc))
+    q = max(math.sqrt(max(disc, 0.0)) - b, 1e-300)  # >= -b > 0 whenever the result is used
+    ds = max(c / q, 0.0)
+    return ds if (b < 0.0) & (disc > 0.0) else INF
 
 
 @kernel(inline=True)

@@ -50,41 +50,41 @@ def _pair_ds(pf, prm, j, s, xi, zi, uxi, uzi, ri):
 
 
 @kernel(inline=True)
-def _earliest(pf, i):
-    k = pf[i, COLL_S]
-    if pf[i, CROSS_S] < k:
-        k = pf[i, CROSS_S]
-    if pf[i, KICK_S] < k:
-        k = pf[i, KICK_S]
-    if pf[i, FORCE_S] < k:
-        k = pf[i, FORCE_S]
+def _earliest(pf, pe, i):
+    k = pe[i, COLL_S]
+    if pe[i, CROSS_S] < k:
+        k = pe[i, CROSS_S]
+    if pe[i, KICK_S] < k:
+        k = pe[i, KICK_S]
+    if pe[i, FORCE_S] < k:
+        k = pe[i, FORCE_S]
     return k
 
 
 @kernel(inline=True)
-def _set_key(pf, tkey, tree, i):
-    calendar.update(tkey, tree, i, _earliest(pf, i))
+def _set_key(pf, pe, cal, i):
+    calendar.update(cal, i, _earliest(pf, pe, i))
 
 
 @kernel(inline=True)
-def _store_collision(pf, pi, prm, i, s, best, bestj):
+def _store_collision(pf, pe, pi, link, prm, i, s, best, bestj):
     sc = event_s(s, best, prm.gamma)
-    pf[i, COLL_S] = sc
+    pe[i, COLL_S] = sc
     if sc == INF:
         bestj = NO_PARTNER
     pi[i, PARTNER] = bestj
-    pi[i, PCOUNT] = pi[bestj, COUNT] if bestj >= 0 else 0
+    pi[i, PCOUNT] = link[bestj, COUNT] if bestj >= 0 else 0
 
 
 @kernel(inline=True)
-def _store_crossing(pf, pi, prm, i, s):
+def _store_crossing(pf, pe, pi, prm, i, s):
     ds, d = crossing_ds(pf[i, X], pf[i, Z], pf[i, UX], pf[i, UZ], pi[i, CELL], prm)
-    pf[i, CROSS_S] = event_s(s, ds, prm.gamma)
+    pe[i, CROSS_S] = event_s(s, ds, prm.gamma)
     pi[i, CROSS_DIR] = d
 
 
 @kernel
-def predict(pf, pi, tkey, tree, head, large_ids, prm, i, s):
+def predict(pf, pe, pi, cal, head, link, large_ids, prm, i, s):
     """All events of particle i (already streamed to s): walls, cells, large particles."""
     best = INF
     bestj = NO_PARTNER
@@ -107,7 +107,7 @@ def predict(pf, pi, tkey, tree, head, large_ids, prm, i, s):
     wz = prm.winz if large else 1
     xlo, xhi, xw = cell_range(c % prm.ncx, wx, prm.ncx, prm.periodic_x)
     zlo, zhi, zw = cell_range(c // prm.ncx, wz, prm.ncz, prm.periodic_z)
-    best, bestj = scan_block(pf, pi, head, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, best, bestj,
+    best, bestj = scan_block(pf, pi, head, link, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, best, bestj,
                              _pair_ds)
     for j in large_ids:
         if j != i:
@@ -115,13 +115,13 @@ def predict(pf, pi, tkey, tree, head, large_ids, prm, i, s):
             if ds < best:
                 best = ds
                 bestj = j
-    _store_collision(pf, pi, prm, i, s, best, bestj)
-    _store_crossing(pf, pi, prm, i, s)
-    _set_key(pf, tkey, tree, i)
+    _store_collision(pf, pe, pi, link, prm, i, s, best, bestj)
+    _store_crossing(pf, pe, pi, prm, i, s)
+    _set_key(pf, pe, cal, i)
 
 
 @kernel
-def _predict_after_crossing(pf, pi, tkey, tree, head, prm, i, s, d):
+def _predict_after_crossing(pf, pe, pi, cal, head, link, prm, i, s, d):
     """After i moved one cell in direction d, scan only the strip that became adjacent; the
     stored collision (valid or stale) stays unless a new one comes earlier."""
     c = pi[i, CELL]
@@ -137,22 +137,22 @@ def _predict_after_crossing(pf, pi, tkey, tree, head, prm, i, s, d):
         xlo, xhi, xw = cell_range(cx, wx, prm.ncx, prm.periodic_x)
         zlo, zhi, zw = new_strip(cz, 1 if d == 3 else -1, wz, prm.ncz, prm.periodic_z)
     if xlo <= xhi and zlo <= zhi:
-        best, bestj = scan_block(pf, pi, head, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, INF,
+        best, bestj = scan_block(pf, pi, head, link, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, INF,
                                  NO_PARTNER, _pair_ds)
-        if event_s(s, best, prm.gamma) < pf[i, COLL_S]:
-            _store_collision(pf, pi, prm, i, s, best, bestj)
-    _store_crossing(pf, pi, prm, i, s)
-    _set_key(pf, tkey, tree, i)
+        if event_s(s, best, prm.gamma) < pe[i, COLL_S]:
+            _store_collision(pf, pe, pi, link, prm, i, s, best, bestj)
+    _store_crossing(pf, pe, pi, prm, i, s)
+    _set_key(pf, pe, cal, i)
 
 
 # ----------------------------------------------------------------------------- event handlers
 @kernel
-def _pair_collision(pf, pi, counters, accum, pairs, prm, i, j, s):
+def _pair_collision(pf, pe, pi, link, counters, accum, pairs, prm, i, j, s):
     stream(pf, i, s)
     stream(pf, j, s)
     dx = minimum_image(pf[i, X] - pf[j, X], prm.lx, prm.periodic_x)
     dz = minimum_image(pf[i, Z] - pf[j, Z], prm.lz, prm.periodic_z)
-    impulse, guarded = collide(pf, i, j, s, dx, dz, prm)
+    impulse, guarded = collide(pf, pe, i, j, s, dx, dz, prm)
     counters[C_COLLISIONS] += 1
     if guarded:
         counters[C_GUARDED] += 1
@@ -162,70 +162,70 @@ def _pair_collision(pf, pi, counters, accum, pairs, prm, i, j, s):
         a, b = b, a
     pairs[a, b] += 1
     accum[F_VIRIAL] += (pf[i, RADIUS] + pf[j, RADIUS]) * impulse
-    pf[i, LAST_COLL] = s
-    pf[j, LAST_COLL] = s
-    pi[i, COUNT] += 1
-    pi[j, COUNT] += 1
+    pe[i, LAST_COLL] = s
+    pe[j, LAST_COLL] = s
+    link[i, COUNT] += 1
+    link[j, COUNT] += 1
 
 
 @kernel
-def _wall_collision(pf, pi, counters, accum, prm, i, code, s):
+def _wall_collision(pf, pe, pi, link, counters, accum, prm, i, code, s):
     stream(pf, i, s)
     axis = 0 if (code == WALL_XLO or code == WALL_XHI) else 1
     u = pf[i, UX + axis]
     outward = u > 0.0 if (code == WALL_XHI or code == WALL_ZHI) else u < 0.0
     if outward:
         f = decay(s, prm.gamma)
-        eps, guarded = wall_restitution_for(pf, i, s, u * f, prm)
+        eps, guarded = wall_restitution_for(pf, pe, i, s, u * f, prm)
         du = reflect(pf, i, axis, eps)
         accum[F_WALL_IMPULSE] += pf[i, MASS] * du * f
         counters[C_WALL] += 1
         if guarded:
             counters[C_GUARDED] += 1
-        pf[i, LAST_COLL] = s
-        pi[i, COUNT] += 1
+        pe[i, LAST_COLL] = s
+        link[i, COUNT] += 1
 
 
 @kernel
-def _crossing(pf, pi, tkey, tree, head, counters, prm, i, s):
+def _crossing(pf, pe, pi, cal, head, link, counters, prm, i, s):
     stream(pf, i, s)
     d = pi[i, CROSS_DIR]
-    move_to_neighbour(pf, pi, head, prm, i, d)
+    move_to_neighbour(pf, pi, head, link, prm, i, d)
     counters[C_CROSSINGS] += 1
-    _predict_after_crossing(pf, pi, tkey, tree, head, prm, i, s, d)
+    _predict_after_crossing(pf, pe, pi, cal, head, link, prm, i, s, d)
 
 
 @kernel
-def _kick(pf, pi, head, large_ids, counters, accum, prm, i, s, rng):
+def _kick(pf, pe, pi, head, link, large_ids, counters, accum, prm, i, s, rng):
     """Stochastic kick started by i; returns the pair-kick partner (-1 for a single kick)."""
     j = -1
     stream(pf, i, s)
     dpx = prm.kick_amplitude * rng.standard_normal()
     dpz = prm.kick_amplitude * rng.standard_normal()
-    accum[F_KICK_ENERGY] += apply_impulse(pf, pi, prm, i, s, dpx, dpz)
+    accum[F_KICK_ENERGY] += apply_impulse(pf, pi, link, prm, i, s, dpx, dpz)
     counters[C_KICKS] += 1
     if prm.kick_mode == 2:
-        j, fallback = choose_partner(pf, pi, head, large_ids, prm, i, s, rng)
+        j, fallback = choose_partner(pf, pi, head, link, large_ids, prm, i, s, rng)
         if fallback:
             counters[C_KICK_FALLBACK] += 1
         stream(pf, j, s)
-        accum[F_KICK_ENERGY] += apply_impulse(pf, pi, prm, j, s, -dpx, -dpz)
-    pf[i, KICK_T] += prm.kick_mean_interval * rng.standard_exponential()
-    pf[i, KICK_S] = s_of_t(pf[i, KICK_T], prm.gamma)
+        accum[F_KICK_ENERGY] += apply_impulse(pf, pi, link, prm, j, s, -dpx, -dpz)
+    pe[i, KICK_T] += prm.kick_mean_interval * rng.standard_exponential()
+    pe[i, KICK_S] = s_of_t(pe[i, KICK_T], prm.gamma)
     return j
 
 
 @kernel
-def _force_kick(pf, pi, force, counters, accum, prm, i, s):
+def _force_kick(pf, pe, pi, link, force, counters, accum, prm, i, s):
     stream(pf, i, s)
     dpx = force[i, 0] * prm.force_interval
     dpz = force[i, 1] * prm.force_interval
-    apply_impulse(pf, pi, prm, i, s, dpx, dpz)
+    apply_impulse(pf, pi, link, prm, i, s, dpx, dpz)
     accum[F_FORCE_IMPULSE_X] += dpx
     accum[F_FORCE_IMPULSE_Z] += dpz
     counters[C_FORCE_KICKS] += 1
-    pf[i, FORCE_T] += prm.force_interval
-    pf[i, FORCE_S] = s_of_t(pf[i, FORCE_T], prm.gamma)
+    pe[i, FORCE_T] += prm.force_interval
+    pe[i, FORCE_S] = s_of_t(pe[i, FORCE_T], prm.gamma)
 
 
 # ----------------------------------------------------------------------------- the loop
@@ -237,12 +237,12 @@ def advance(w, prm, rng, s_end, max_events, watch_events, max_event_rate):
     (ST_BUDGET; call again) or when more than ``max_event_rate`` events per unit real time
     occur over a window of ``watch_events`` events (ST_WATCHDOG).
     """
-    pf, pi, tkey, tree, head, large_ids, force, counters, accum, pairs = w
+    pf, pe, pi, cal, head, link, large_ids, force, counters, accum, pairs = w
     n_done = 0
     s_watch = -1.0
     n_watch = 0
     while True:
-        i, s = calendar.top(tkey, tree)
+        i, s = calendar.top(cal)
         if not (s < s_end):
             if math.isnan(s):
                 return ST_NAN, s, n_done
@@ -262,28 +262,28 @@ def advance(w, prm, rng, s_end, max_events, watch_events, max_event_rate):
         # every handler leaves at most two particles (a, b) that need a full prediction
         a = i
         b = -1
-        if s == pf[i, COLL_S]:
+        if s == pe[i, COLL_S]:
             j = pi[i, PARTNER]
             if j >= 0:
-                if pi[j, COUNT] != pi[i, PCOUNT]:
+                if link[j, COUNT] != pi[i, PCOUNT]:
                     counters[C_STALE] += 1
                     stream(pf, i, s)
                 else:
-                    _pair_collision(pf, pi, counters, accum, pairs, prm, i, j, s)
+                    _pair_collision(pf, pe, pi, link, counters, accum, pairs, prm, i, j, s)
                     b = j
             else:
-                _wall_collision(pf, pi, counters, accum, prm, i, j, s)
-        elif s == pf[i, CROSS_S]:
-            _crossing(pf, pi, tkey, tree, head, counters, prm, i, s)
+                _wall_collision(pf, pe, pi, link, counters, accum, prm, i, j, s)
+        elif s == pe[i, CROSS_S]:
+            _crossing(pf, pe, pi, cal, head, link, counters, prm, i, s)
             a = -1
-        elif s == pf[i, KICK_S]:
-            b = _kick(pf, pi, head, large_ids, counters, accum, prm, i, s, rng)
+        elif s == pe[i, KICK_S]:
+            b = _kick(pf, pe, pi, head, link, large_ids, counters, accum, prm, i, s, rng)
         else:
-            _force_kick(pf, pi, force, counters, accum, prm, i, s)
+            _force_kick(pf, pe, pi, link, force, counters, accum, prm, i, s)
         for k in range(2):
             q = a if k == 0 else b
             if q >= 0:
-                predict(pf, pi, tkey, tree, head, large_ids, prm, q, s)
+                predict(pf, pe, pi, cal, head, link, large_ids, prm, q, s)
 
 
 # ----------------------------------------------------------------------------- epochs
@@ -301,6 +301,7 @@ def rebase(w, prm, s_e):
     """Start a new epoch at rescaled time s_e: stream everyone to s_e, turn scaled velocities
     into true ones, shift every stored time. Event order is preserved; the tree is rebuilt."""
     pf = w.pf
+    pe = w.pe
     f = decay(s_e, prm.gamma)
     t_e = t_of_s(s_e, prm.gamma)
     n = pf.shape[0]
@@ -309,21 +310,21 @@ def rebase(w, prm, s_e):
         pf[i, UX] *= f
         pf[i, UZ] *= f
         pf[i, SCLOCK] = 0.0
-        last = pf[i, LAST_COLL]
+        last = pe[i, LAST_COLL]
         if last != -INF:
             # keep it only while the TC guard could still see it
             if prm.tc_s > 0.0 and s_e - last < (1.0 - prm.gamma * last) * prm.tc_s:
-                pf[i, LAST_COLL] = (last - s_e) / f
+                pe[i, LAST_COLL] = (last - s_e) / f
             else:
-                pf[i, LAST_COLL] = -INF
-        pf[i, COLL_S] = _rescale_s(pf[i, COLL_S], s_e, f)
-        pf[i, CROSS_S] = _rescale_s(pf[i, CROSS_S], s_e, f)
-        pf[i, KICK_T] -= t_e
-        pf[i, KICK_S] = s_of_t(pf[i, KICK_T], prm.gamma)
-        pf[i, FORCE_T] -= t_e
-        pf[i, FORCE_S] = s_of_t(pf[i, FORCE_T], prm.gamma)
-        w.tkey[w.tree.shape[0] // 2 + i] = _earliest(pf, i)
-    calendar.build(w.tkey, w.tree, n)
+                pe[i, LAST_COLL] = -INF
+        pe[i, COLL_S] = _rescale_s(pe[i, COLL_S], s_e, f)
+        pe[i, CROSS_S] = _rescale_s(pe[i, CROSS_S], s_e, f)
+        pe[i, KICK_T] -= t_e
+        pe[i, KICK_S] = s_of_t(pe[i, KICK_T], prm.gamma)
+        pe[i, FORCE_T] -= t_e
+        pe[i, FORCE_S] = s_of_t(pe[i, FORCE_T], prm.gamma)
+        calendar.set_leaf(w.cal, i, _earliest(pf, pe, i))
+    calendar.build(w.cal, n)
 
 
 @kernel
@@ -331,12 +332,13 @@ def start(w, prm):
     """Build cells and predict every particle's events (KICK_T and FORCE_T already set);
     all particles must be at clock 0 with true velocities."""
     pf = w.pf
-    build_cells(pf, w.pi, w.head, prm)
+    pe = w.pe
+    build_cells(pf, w.pi, w.head, w.link, prm)
     n = pf.shape[0]
-    w.tkey[:] = INF
-    calendar.build(w.tkey, w.tree, n)
+    w.cal[0::2] = INF
+    calendar.build(w.cal, n)
     for i in range(n):
-        pf[i, KICK_S] = s_of_t(pf[i, KICK_T], prm.gamma)
-        pf[i, FORCE_S] = s_of_t(pf[i, FORCE_T], prm.gamma)
+        pe[i, KICK_S] = s_of_t(pe[i, KICK_T], prm.gamma)
+        pe[i, FORCE_S] = s_of_t(pe[i, FORCE_T], prm.gamma)
     for i in range(n):
-        predict(w.pf, w.pi, w.tkey, w.tree, w.head, w.large_ids, prm, i, 0.0)
+        predict(w.pf, w.pe, w.pi, w.cal, w.head, w.link, w.large_ids, prm, i, 0.0)

@@ -132,18 +132,18 @@ def _pair_dt(pf, gp, j, t, xi, zi, uxi, uzi, ri):
 
 
 @kernel(inline=True)
-def _store(pf, pi, tkey, tree, gp, i, t, best, bestj):
-    pf[i, COLL_S] = t + best
+def _store(pf, pe, pi, link, cal, gp, i, t, best, bestj):
+    pe[i, COLL_S] = t + best
     pi[i, PARTNER] = bestj if best < INF else NO_PARTNER
-    pi[i, PCOUNT] = pi[bestj, COUNT] if bestj >= 0 else 0
+    pi[i, PCOUNT] = link[bestj, COUNT] if bestj >= 0 else 0
     dt, d = crossing_ds(pf[i, X], pf[i, Z], pf[i, UX], pf[i, UZ], pi[i, CELL], gp)
-    pf[i, CROSS_S] = t + dt
+    pe[i, CROSS_S] = t + dt
     pi[i, CROSS_DIR] = d
-    calendar.update(tkey, tree, i, min(pf[i, COLL_S], pf[i, CROSS_S]))
+    calendar.update(cal, i, min(pe[i, COLL_S], pe[i, CROSS_S]))
 
 
 @kernel
-def predict(pf, pi, tkey, tree, head, large_ids, gp, i, t):
+def predict(pf, pe, pi, cal, head, link, large_ids, gp, i, t):
     """All events of particle i (streamed to t): walls, neighbour cells, large particles."""
     best = INF
     bestj = NO_PARTNER
@@ -168,7 +168,7 @@ def predict(pf, pi, tkey, tree, head, large_ids, gp, i, t):
     wz = gp.winz if large else 1
     xlo, xhi, xw = cell_range(c % gp.ncx, wx, gp.ncx, gp.periodic_x)
     zlo, zhi, zw = cell_range(c // gp.ncx, wz, gp.ncz, gp.periodic_z)
-    best, bestj = scan_block(pf, pi, head, gp, i, t, xlo, xhi, xw, zlo, zhi, zw, best, bestj,
+    best, bestj = scan_block(pf, pi, head, link, gp, i, t, xlo, xhi, xw, zlo, zhi, zw, best, bestj,
                              _pair_dt)
     for j in large_ids:
         if j != i:
@@ -176,11 +176,11 @@ def predict(pf, pi, tkey, tree, head, large_ids, gp, i, t):
             if dt < best:
                 best = dt
                 bestj = j
-    _store(pf, pi, tkey, tree, gp, i, t, best, bestj)
+    _store(pf, pe, pi, link, cal, gp, i, t, best, bestj)
 
 
 @kernel
-def _predict_after_crossing(pf, pi, tkey, tree, head, gp, i, t, d):
+def _predict_after_crossing(pf, pe, pi, cal, head, link, gp, i, t, d):
     """Scan only the strip of cells that became adjacent; keep the stored collision unless
     the strip holds an earlier one."""
     c = pi[i, CELL]
@@ -195,23 +195,23 @@ def _predict_after_crossing(pf, pi, tkey, tree, head, gp, i, t, d):
     else:
         xlo, xhi, xw = cell_range(cx, wx, gp.ncx, gp.periodic_x)
         zlo, zhi, zw = new_strip(cz, 1 if d == 3 else -1, wz, gp.ncz, gp.periodic_z)
-    best = pf[i, COLL_S] - t
+    best = pe[i, COLL_S] - t
     bestj = pi[i, PARTNER]
     pcount = pi[i, PCOUNT]
     if xlo <= xhi and zlo <= zhi:
-        best2, bestj2 = scan_block(pf, pi, head, gp, i, t, xlo, xhi, xw, zlo, zhi, zw, INF,
+        best2, bestj2 = scan_block(pf, pi, head, link, gp, i, t, xlo, xhi, xw, zlo, zhi, zw, INF,
                                     NO_PARTNER, _pair_dt)
         if best2 < best:
             best = best2
             bestj = bestj2
-            pcount = pi[bestj, COUNT]
-    pf[i, COLL_S] = t + best
+            pcount = link[bestj, COUNT]
+    pe[i, COLL_S] = t + best
     pi[i, PARTNER] = bestj
     pi[i, PCOUNT] = pcount
     dt, dd = crossing_ds(pf[i, X], pf[i, Z], pf[i, UX], pf[i, UZ], pi[i, CELL], gp)
-    pf[i, CROSS_S] = t + dt
+    pe[i, CROSS_S] = t + dt
     pi[i, CROSS_DIR] = dd
-    calendar.update(tkey, tree, i, min(pf[i, COLL_S], pf[i, CROSS_S]))
+    calendar.update(cal, i, min(pe[i, COLL_S], pe[i, CROSS_S]))
 
 
 # ----------------------------------------------------------------------------- collisions
@@ -221,7 +221,7 @@ def _kinetic(pf, i):
 
 
 @kernel
-def _pair_collision(pf, pi, counters, accum, gp, i, j, t):
+def _pair_collision(pf, pi, link, counters, accum, gp, i, j, t):
     """Elastic collision relative to the growing contact surface (separation speed
     sigma rate); momentum conserved, pinned disks (INV_MASS 0) keep u = 0."""
     stream(pf, i, t)
@@ -248,12 +248,12 @@ def _pair_collision(pf, pi, counters, accum, gp, i, j, t):
     pf[j, UZ] -= aj * nz
     accum[G_KINETIC] += _kinetic(pf, i) + _kinetic(pf, j) - ke0
     accum[G_VIRIAL] += sig * scale_at(gp, t) * mu * dgn
-    pi[i, COUNT] += 1
-    pi[j, COUNT] += 1
+    link[i, COUNT] += 1
+    link[j, COUNT] += 1
 
 
 @kernel
-def _wall_collision(pf, pi, counters, accum, gp, i, code, t):
+def _wall_collision(pf, pi, link, counters, accum, gp, i, code, t):
     """Elastic reflection relative to the growing disk surface: at the high wall
     (u + rd)' = -(u + rd), at the low wall (u - rd)' = -(u - rd)."""
     stream(pf, i, t)
@@ -271,7 +271,7 @@ def _wall_collision(pf, pi, counters, accum, gp, i, code, t):
         pf[i, UX + axis] = -u + (2.0 + _SEPARATION_BIAS) * rd
     accum[G_KINETIC] += _kinetic(pf, i) - ke0
     counters[C_WALL] += 1
-    pi[i, COUNT] += 1
+    link[i, COUNT] += 1
 
 
 # ----------------------------------------------------------------------------- the loop
@@ -284,12 +284,13 @@ def advance(w, gp, t_end, max_events, kinetic_max):
     ST_NAN on a non-finite event time. Nothing at t_reached has been processed yet, so all
     particles may be streamed to it.
     """
-    pf, pi, tkey, tree, head, large_ids = w.pf, w.pi, w.tkey, w.tree, w.head, w.large_ids
+    pf, pe, pi, cal = w.pf, w.pe, w.pi, w.cal
+    head, link, large_ids = w.head, w.link, w.large_ids
     counters = w.counters
     accum = w.accum
     n_done = 0
     while True:
-        i, t = calendar.top(tkey, tree)
+        i, t = calendar.top(cal)
         if not (t < t_end):
             if math.isnan(t):
                 return ST_NAN, t, n_done
@@ -302,28 +303,28 @@ def advance(w, gp, t_end, max_events, kinetic_max):
         counters[C_EVENTS] += 1
         a = i
         b = -1
-        if t == pf[i, COLL_S]:
+        if t == pe[i, COLL_S]:
             j = pi[i, PARTNER]
             if j >= 0:
-                if pi[j, COUNT] != pi[i, PCOUNT]:
+                if link[j, COUNT] != pi[i, PCOUNT]:
                     counters[C_STALE] += 1
                     stream(pf, i, t)
                 else:
-                    _pair_collision(pf, pi, counters, accum, gp, i, j, t)
+                    _pair_collision(pf, pi, link, counters, accum, gp, i, j, t)
                     b = j
             else:
-                _wall_collision(pf, pi, counters, accum, gp, i, j, t)
+                _wall_collision(pf, pi, link, counters, accum, gp, i, j, t)
         else:
             stream(pf, i, t)
             d = pi[i, CROSS_DIR]
-            move_to_neighbour(pf, pi, head, gp, i, d)
+            move_to_neighbour(pf, pi, head, link, gp, i, d)
             counters[C_CROSSINGS] += 1
-            _predict_after_crossing(pf, pi, tkey, tree, head, gp, i, t, d)
+            _predict_after_crossing(pf, pe, pi, cal, head, link, gp, i, t, d)
             a = -1
         if a >= 0:
-            predict(pf, pi, tkey, tree, head, large_ids, gp, a, t)
+            predict(pf, pe, pi, cal, head, link, large_ids, gp, a, t)
         if b >= 0:
-            predict(pf, pi, tkey, tree, head, large_ids, gp, b, t)
+            predict(pf, pe, pi, cal, head, link, large_ids, gp, b, t)
 
 
 @kernel
@@ -331,6 +332,7 @@ def synchronise(w, t):
     """Stream every particle to t and restart the clocks at 0 (the driver then starts a new
     epoch with lam0 = lambda(t))."""
     pf = w.pf
+    pe = w.pe
     for i in range(pf.shape[0]):
         stream(pf, i, t)
         pf[i, SCLOCK] = 0.0
@@ -340,9 +342,10 @@ def synchronise(w, t):
 def start(w, gp):
     """Build the cell lists and predict every particle's events (all clocks at 0)."""
     pf = w.pf
-    build_cells(pf, w.pi, w.head, gp)
+    pe = w.pe
+    build_cells(pf, w.pi, w.head, w.link, gp)
     n = pf.shape[0]
-    w.tkey[:] = INF
-    calendar.build(w.tkey, w.tree, n)
+    w.cal[0::2] = INF
+    calendar.build(w.cal, n)
     for i in range(n):
-        predict(pf, w.pi, w.tkey, w.tree, w.head, w.large_ids, gp, i, 0.0)
+        predict(pf, pe, w.pi, w.cal, w.head, w.link, w.large_ids, gp, i, 0.0)

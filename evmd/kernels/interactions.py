@@ -31,16 +31,16 @@ def recently_collided(last, s, gamma, tc_s):
 
 
 @kernel(inline=True)
-def _guarded(pf, i, j, s, un_true, prm):
-    if recently_collided(pf[i, LAST_COLL], s, prm.gamma, prm.tc_s):
+def _guarded(pf, pe, i, j, s, un_true, prm):
+    if recently_collided(pe[i, LAST_COLL], s, prm.gamma, prm.tc_s):
         return True
-    if j >= 0 and recently_collided(pf[j, LAST_COLL], s, prm.gamma, prm.tc_s):
+    if j >= 0 and recently_collided(pe[j, LAST_COLL], s, prm.gamma, prm.tc_s):
         return True
     return abs(un_true) < prm.guard_velocity
 
 
 @kernel(inline=True)
-def collide(pf, i, j, s, dx, dz, prm):
+def collide(pf, pe, i, j, s, dx, dz, prm):
     """Apply Eq. (1) to disks i, j (both streamed to s; dx, dz = minimum-image r_i - r_j).
     Returns (|Delta p| true impulse, guarded); impulse 0 if they are not approaching."""
     r = math.sqrt(dx * dx + dz * dz)
@@ -52,7 +52,7 @@ def collide(pf, i, j, s, dx, dz, prm):
     f = decay(s, prm.gamma)
     eps = prm.restitution
     guarded = False
-    if eps < 1.0 and _guarded(pf, i, j, s, gn * f, prm):
+    if eps < 1.0 and _guarded(pf, pe, i, j, s, gn * f, prm):
         eps = 1.0
         guarded = True
     mi = pf[i, MASS]
@@ -68,9 +68,9 @@ def collide(pf, i, j, s, dx, dz, prm):
 
 
 @kernel(inline=True)
-def wall_restitution_for(pf, i, s, un_true, prm):
+def wall_restitution_for(pf, pe, i, s, un_true, prm):
     """Restitution of a wall collision after the same guards as pair collisions."""
     eps = prm.wall_restitution
-    if eps < 1.0 and _guarded(pf, i, -1, s, un_true, prm):
+    if eps < 1.0 and _guarded(pf, pe, i, -1, s, un_true, prm):
         return 1.0, True
     return eps, False

@@ -1,9 +1,19 @@
 """Flat-array layout shared by the Python side and the numba kernels.
 
-Per-particle data are rows of two C-contiguous arrays (array of structs, so that one
-neighbour test touches one cache line): ``pf`` (N, 16) float64 and ``pi`` (N, 16) int64,
-columns named below. The kernels receive them inside one namedtuple ``World`` of arrays plus
-a namedtuple ``Params`` of scalars (no jitclass).
+Per-particle data are rows of C-contiguous arrays (array of structs), split by who reads
+them, each row one 64-byte cache line (16 bytes for ``link``):
+
+* ``pf`` (N, 8) float64: position, scaled velocity, clock, radius, mass -- read for every
+  neighbour test and every collision;
+* ``link`` (N, 4) int32: cell-list links and the collision counter -- read for every
+  neighbour;
+* ``pe`` (N, 8) float64 and ``pi`` (N, 16) int32: scheduled events and bookkeeping -- read
+  only for the particles that take part in an event.
+
+At N = 20000 the first two take 1.6 MB and stay in a 2 MB L2; with everything in one 256-byte
+row (layout 1) they did not, and moving the counter next to the links alone gave +35%
+(docs/performance.md). The kernels receive the arrays inside one namedtuple ``World`` plus a
+namedtuple ``Params`` of scalars (no jitclass).
 
 Velocities in ``pf[:, UX:UZ+1]`` are *scaled* velocities u = v exp(gamma t) of the current
 epoch (see dynamics.py); at an epoch boundary (all clocks 0) they are the true velocities.
@@ -11,7 +21,13 @@ epoch (see dynamics.py); at an epoch boundary (all clocks 0) they are the true v
 
 from collections import namedtuple
 
-# --- pf columns (float64). The first 8 are read for every neighbour: keep them together.
+import numpy as np
+
+# Version of this layout; stored in checkpoints, which only resume under the same layout.
+LAYOUT_VERSION = 2
+
+# --- pf columns (float64, 64-byte rows): everything a neighbour test or a collision reads.
+# Kept to one cache line per disk so that the hot data of N = 20000 disks (1.3 MB) fits L2.
 X = 0          # [R_s] position at the particle's clock
 Z = 1
 UX = 2         # [R_s/time] scaled velocity
@@ -20,19 +36,20 @@ SCLOCK = 4     # rescaled time of the last update (delayed states)
 RADIUS = 5     # [R_s]
 MASS = 6       # [m_s]
 INV_MASS = 7   # [1/m_s]
-LAST_COLL = 8  # rescaled time of the last collision (-inf: none in reach of the TC guard)
-COLL_S = 9     # next pair or wall collision (rescaled time)
-CROSS_S = 10   # next cell-boundary crossing
-KICK_T = 11    # [time] next stochastic kick, real time since the epoch start
-KICK_S = 12    # the same in rescaled time
-FORCE_T = 13   # [time] next force kick (inf for unforced particles)
-FORCE_S = 14
-NF = 16
+NF = 8
+
+# --- pe columns (float64, 64-byte rows): the particle's scheduled events, read only for the
+# particles taking part in an event.
+LAST_COLL = 0  # rescaled time of the last collision (-inf: none in reach of the TC guard)
+COLL_S = 1     # next pair or wall collision (rescaled time)
+CROSS_S = 2    # next cell-boundary crossing
+KICK_T = 3     # [time] next stochastic kick, real time since the epoch start
+KICK_S = 4     # the same in rescaled time
+FORCE_T = 5    # [time] next force kick (inf for unforced particles)
+FORCE_S = 6
+NE = 8
 
 # --- pi columns (int64)
-COUNT = 0      # velocity changes so far (lazy invalidation of partners' events)
-NXT = 1        # cell list links
-PRV = 2
 CELL = 3       # cell index cx + ncx * cz
 PARTNER = 4    # collision partner, or a WALL_* code (< 0), or NO_PARTNER
 PCOUNT = 5     # partner's COUNT when the collision was predicted
@@ -44,14 +61,23 @@ LARGE = 10     # 1: too large for the cell grid (the intruder); kept out of the 
 KICKABLE = 11  # 1: takes part in the stochastic kicks
 NI = 16
 
+# --- link columns (int32, 16-byte rows): what is read for every neighbour besides pf.
+NXT = 0        # cell list links
+PRV = 1
+COUNT = 2      # velocity changes so far (lazy invalidation of partners' events); read
+               # when the best partner is stored, next to the NXT just read
+NL = 4
+
 World = namedtuple(
     "World",
     [
-        "pf",         # (N, NF) float64 per-particle floats
-        "pi",         # (N, NI) int64 per-particle integers
-        "tkey",       # (2P,) float64 tournament tree keys (calendar.py); leaf P+i: particle i
-        "tree",       # (2P,) int64 tournament tree winners
+        "pf",         # (N, NF) float64 per-particle state (positions, velocities, ...)
+        "pe",         # (N, NE) float64 per-particle event times
+        "pi",         # (N, NI) int32 per-particle integers (64-byte rows)
+        "cal",        # (4P,) float64 tournament tree, (time, winner) per node (calendar.py)
         "head",       # (ncx*ncz,) int64 first particle of each cell, -1 if empty
+        "link",       # (N, NL) int32 cell-list links and collision counters; kept apart
+                      # from ``pi`` so that a neighbour costs 16 bytes here, not a row
         "large_ids",  # (K,) int64 indices of the large particles
         "force",      # (N, 2) float64 [m_s R_s/time^2] constant pulling force (Eq. 3)
         "counters",   # (N_COUNTERS,) int64, see C_*
@@ -59,6 +85,32 @@ World = namedtuple(
         "pairs",      # (N_SPECIES, N_SPECIES) int64 collisions per species pair (a <= b)
     ],
 )
+
+def rows(n, ncols, dtype, fill=0):
+    """(n, ncols) C-contiguous array whose rows start on 64-byte cache-line boundaries
+    (numpy only guarantees 16), so a 64-byte row is exactly one cache line."""
+    dtype = np.dtype(dtype)
+    nbytes = n * ncols * dtype.itemsize
+    raw = np.empty(nbytes + 64, dtype=np.uint8)
+    off = (-raw.ctypes.data) % 64
+    a = raw[off:off + nbytes].view(dtype).reshape(n, ncols)
+    a[...] = fill
+    return a
+
+
+def new_link(n):
+    """Empty cell-list links (-1) and zero collision counters for n particles."""
+    link = rows(n, NL, np.int32, fill=-1)
+    link[:, COUNT] = 0
+    return link
+
+
+# dtype of every World array (checkpoints restore them exactly)
+WORLD_DTYPES = {
+    "pf": np.float64, "pe": np.float64, "pi": np.int32, "cal": np.float64, "head": np.int64,
+    "link": np.int32, "large_ids": np.int64, "force": np.float64, "counters": np.int64,
+    "accum": np.float64, "pairs": np.int64,
+}
 
 # Scalars; all floats in simulation units (R_s = 1, m_s = 1, k_B T = 1).
 Params = namedtuple(

@@ -44,7 +44,7 @@ def min_gap(w, prm):
                             best = g
                             bi = i
                             bj = j
-                    j = pi[j, NXT]
+                    j = w.link[j, NXT]
         if large:
             for j in w.large_ids:
                 if j > i:
