@@ -18,7 +18,7 @@ from .config import Config, ConfigError
 from .kernels import calendar, growth
 from .kernels import layout as L
 from .state import (INTRUDER, RSA_LIMIT, Box, State, composition, intruder_position, make_box,
-                    maxwell_velocities, random_placement)
+                    maxwell_velocities, random_placement, spatially_ordered)
 
 LATTICE_LIMIT = 0.70  # triangular lattice with spacing >= 2 R_big, with room to spare
 
@@ -100,13 +100,15 @@ def start_state(cfg: Config, rng) -> State:
             return prepare_state(cfg, rng)[0]
         method = "lattice"
     vel = maxwell_velocities(masses, cfg.driving.temperature, rng)
-    return State(pos, vel, radii, masses, species, box, meta={"start": method})
+    return spatially_ordered(State(pos, vel, radii, masses, species, box,
+                                   meta={"start": method}))
 
 
 def load_start_state(cfg: Config) -> State:
     """Member ``system.member`` of the file ``system.initial`` (prepared ensemble, evmd-state
     file or finished run), checked against ``cfg``: composition (species, radii, masses in
-    order, fluid first, intruder last), boundary and box (to 1e-12). Prepared states get their
+    any order: the same number of disks of each species with the configured radius and mass),
+    boundary and box (to 1e-12). Prepared states get their
     velocities rescaled to driving.temperature and their clocks and images reset (one ensemble
     serves runs at any temperature); other files are used as stored. Raises ConfigError
     naming the first mismatch."""
@@ -124,9 +126,12 @@ def load_start_state(cfg: Config) -> State:
         raise ConfigError(f"{where} holds {state.n} particles, the config {len(radii)} "
                           f"(system.n = {cfg.system.n}, intruder.enabled = "
                           f"{cfg.intruder.enabled}){made}")
+    # order-free: generated states are renumbered spatially (state.spatially_ordered)
+    ws = np.argsort(species, kind="stable")
+    hs = np.argsort(state.species, kind="stable")
     for name, want, have in (("species", species, state.species), ("radii", radii, state.radii),
                              ("masses", masses, state.masses)):
-        if not np.array_equal(want, have):
+        if not np.array_equal(want[ws], have[hs]):
             raise ConfigError(
                 f"{where}: particle {name} differ from the config's composition (check "
                 f"system.small_fraction, small/big radius and mass, intruder radius/mass)")
@@ -328,7 +333,8 @@ def compress(cfg: Config, rng) -> tuple[State, CompressionResult]:
         v[mobile] *= math.sqrt(kinetic0 / ke)
     pos = _wrap_into_box(w.pf[:, L.X:L.Z + 1], box)
     vel = maxwell_velocities(masses, cfg.driving.temperature, rng)
-    state = State(pos, vel, radii, masses, species, box, meta={"start": "compressed"})
+    state = spatially_ordered(State(pos, vel, radii, masses, species, box,
+                                    meta={"start": "compressed"}))
     res = CompressionResult(
         protocol=p.protocol, packing_fraction=state.packing_fraction, start_fraction=start,
         growth_rate=float(p.growth_rate), epochs=epochs, events=int(w.counters[L.C_EVENTS]),

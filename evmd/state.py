@@ -1,7 +1,10 @@
 """Particle state (positions, velocities, species) and start configurations.
 
-Species codes: 0 small fluid disk, 1 big fluid disk, 2 intruder. Fluid disks come first
-(indices 0..n-1, small then big), the intruder, if any, is the last particle.
+Species codes: 0 small fluid disk, 1 big fluid disk, 2 intruder. ``composition`` lists fluid
+disks first (small then big) and the intruder last; the start states evmd generates are then
+renumbered in a spatial (Morton) order (``spatial_order``), so that disks close in space are
+close in memory, which makes the event loop faster. Find species by ``species`` (or
+``intruder_index``), not by position in the arrays.
 """
 
 from __future__ import annotations
@@ -92,6 +95,12 @@ class State:
         """T = sum m v^2 / (2N) (2D, k_B = 1)."""
         return self.kinetic_energy() / self.n
 
+    def reordered(self, order) -> "State":
+        """The same state with particle k of the result = particle order[k] of this one."""
+        o = np.asarray(order)
+        return State(self.positions[o], self.velocities[o], self.radii[o], self.masses[o],
+                     self.species[o], self.box, self.image[o], self.time, dict(self.meta))
+
     def copy(self) -> "State":
         return State(self.positions.copy(), self.velocities.copy(), self.radii.copy(),
                      self.masses.copy(), self.species.copy(), Box(self.box.lx, self.box.lz,
@@ -99,6 +108,34 @@ class State:
 
 
 # ----------------------------------------------------------------------------- composition
+def _spread_bits(v):
+    """Put the low 21 bits of v at the even bit positions (for Morton keys)."""
+    v = v & np.uint64(0x1FFFFF)
+    for shift, mask in ((32, 0x1F00000000FFFF), (16, 0x1F0000FF0000FF),
+                        (8, 0x100F00F00F00F00F), (4, 0x10C30C30C30C30C3),
+                        (2, 0x1249249249249249)):
+        v = (v | (v << np.uint64(shift))) & np.uint64(mask)
+    return v
+
+
+def spatial_order(positions, width) -> np.ndarray:
+    """Permutation that sorts particles along a Morton (Z-order) curve over square bins of
+    side ``width`` [R_s] (about one cell of the event loop). Neighbouring disks then sit
+    close together in memory: at N = 20000-200000 the event loop runs ~8% faster than with
+    random order (docs/performance.md). Stable, so it is deterministic."""
+    p = np.asarray(positions, dtype=float)
+    ix = np.floor(p[:, 0] / width).astype(np.int64).clip(0, 0x1FFFFF).astype(np.uint64)
+    iz = np.floor(p[:, 1] / width).astype(np.int64).clip(0, 0x1FFFFF).astype(np.uint64)
+    return np.argsort(_spread_bits(ix) | (_spread_bits(iz) << np.uint64(1)), kind="stable")
+
+
+def spatially_ordered(state: "State") -> "State":
+    """``state`` renumbered by ``spatial_order`` with bins one fluid diameter wide."""
+    fluid = state.species != INTRUDER
+    width = 2.0 * float(state.radii[fluid].max() if fluid.any() else state.radii.max())
+    return state.reordered(spatial_order(state.positions, width))
+
+
 def composition(cfg: Config):
     """Radii, masses and species of the configured particles (fluid first, intruder last)."""
     s = cfg.system

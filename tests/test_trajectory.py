@@ -62,12 +62,13 @@ def test_frames_agree_with_the_observables(run_dir):
     with h5py.File(run_dir / "run.h5", "r") as h5:
         tr = Trajectory(h5)
         assert len(tr) == 13
+        (q,) = np.flatnonzero(tr.species == 2)  # the intruder (start states are spatially ordered)
         for k in range(len(tr)):
             fr = tr.frame(k)
             j = int(np.flatnonzero(obs["time"] == fr["time"])[0])
             pos, img, vel = fr["position"], fr["image"], fr["velocity"]
-            assert pos[-1, 0] + img[-1, 0] * tr.edges[0] == obs["intruder_x"][j]
-            assert vel[-1, 0] == obs["intruder_vx"][j]
+            assert pos[q, 0] + img[q, 0] * tr.edges[0] == obs["intruder_x"][j]
+            assert vel[q, 0] == obs["intruder_vx"][j]
             assert np.sum(tr.mass * vel[:, 0]) == obs["momentum_x"][j]
             # wrapped into [0, lx) on the periodic axis, inside the walls on the other
             assert (pos[:, 0] >= 0).all() and (pos[:, 0] < tr.edges[0]).all()
@@ -75,7 +76,7 @@ def test_frames_agree_with_the_observables(run_dir):
             assert (pos[:, 1] <= tr.edges[1] - tr.radius + 1e-9).all()
             assert (img[:, 1] == 0).all()
         # the intruder is pulled along +x (F/(m0 gamma) = 5 when free) and wraps around
-        assert tr.frame(len(tr) - 1)["image"][-1, 0] >= 1
+        assert tr.frame(len(tr) - 1)["image"][q, 0] >= 1
 
 
 def test_run_directory_can_be_moved(run_dir, tmp_path):
