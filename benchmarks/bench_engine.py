@@ -3,6 +3,8 @@
     python benchmarks/bench_engine.py            # full table (N up to 200000; ~10 min)
     python benchmarks/bench_engine.py --quick    # N = 2000, 20000 only
     python benchmarks/bench_engine.py --compile  # cold compile and cached load times
+    python benchmarks/bench_engine.py --cases 2000:0.7 20000:0.7 20000:0.5 --repeat 3
+                                                 # elastic cases only, best of 3 (A/B tests)
 
 Each case: build the state, run a warm-up, then time ``--events`` events inside the kernel
 (Simulation.wall_seconds: time spent in the event loop, compilation and Python excluded).
@@ -49,6 +51,20 @@ def measure(cfg, events):
     return sim, dt, d, mem
 
 
+def best_of(n, eta, repeat, duration=None):
+    """Elastic periodic case: best collisions/s (CPU time of this process) over ``repeat``
+    runs of the same simulation; the best is the least disturbed by other load."""
+    sim = Simulation(case_config(n, eta, 1.0, 0.0))
+    dur = duration or 3e5 / sim.derived.expected_event_rate * 10
+    sim.run(duration=0.25 * dur)
+    best = 0.0
+    for _ in range(repeat):
+        c0, t0 = sim.counters["collisions"], time.process_time()
+        sim.run(duration=dur)
+        best = max(best, (sim.counters["collisions"] - c0) / (time.process_time() - t0))
+    return best
+
+
 def fmt_row(cols, widths):
     return "  ".join(str(c).rjust(w) for c, w in zip(cols, widths))
 
@@ -75,6 +91,9 @@ def main():
     ap.add_argument("--quick", action="store_true", help="N = 2000 and 20000 only")
     ap.add_argument("--events", type=float, default=4e6, help="timed events per case")
     ap.add_argument("--compile", action="store_true", help="measure compile time only")
+    ap.add_argument("--cases", nargs="+", metavar="N:ETA",
+                    help="only these elastic cases, best of --repeat CPU-time runs")
+    ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
     load = os.getloadavg()
     print(f"# evmd engine benchmark, {time.strftime('%Y-%m-%d %H:%M')}, "
@@ -82,6 +101,13 @@ def main():
     if args.compile:
         for k, v in compile_times().items():
             print(f"start-up to first run, {k}: {v:.1f} s")
+        return
+    if args.cases:
+        for spec in args.cases:
+            n, eta = spec.split(":")
+            rate = best_of(int(n), float(eta), args.repeat)
+            print(f"elastic N = {n} eta = {eta}: {rate:.3g} collisions/s "
+                  f"(best of {args.repeat}, CPU time)", flush=True)
         return
     ns = [2000, 20000] if args.quick else [2000, 20000, 200000]
     cases = []

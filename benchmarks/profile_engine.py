@@ -1,0 +1,153 @@
+"""Where the event loop spends its time: a sampling profile of the numba kernels with `perf`.
+
+    python benchmarks/profile_engine.py                       # N = 20000, eta = 0.7, elastic
+    python benchmarks/profile_engine.py --n 200000 --eta 0.7 --duration 1.5
+    python benchmarks/profile_engine.py --function predict --top 25
+
+Hardware counters are not available on this machine type, but the kernel's software clock is:
+`perf record -e cpu-clock` samples the instruction pointer. numba's JIT code has no symbols
+for perf, so the run compiles into a fresh numba cache (the object code is then at hand),
+writes /tmp/perf-<pid>.map (perf's JIT symbol map) and the object files, and this script
+prints (1) the share of samples per kernel and (2) the hottest instructions of one kernel
+(default ``predict``), from `objdump`. A load that misses the cache shows up as the samples
+on the instruction after it. Needs `perf` and `objdump` (binutils).
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import os
+import re
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+
+def _child(args, out: Path):
+    """Run the case, then dump symbols of every compiled kernel (addresses and object files)."""
+    import importlib
+    import pkgutil
+
+    import numba
+
+    import evmd
+    import evmd.kernels as K
+
+    cfg = {"system": {"n": args.n, "packing_fraction": args.eta}, "run": {"seed": 1},
+           "dynamics": {"restitution": args.restitution, "friction": args.friction}}
+    sim = evmd.Simulation(cfg)
+    sim.run(duration=args.duration)
+    c = sim.counters
+    print(f"{c['collisions']} collisions, {c['events']} events in {sim.wall_seconds:.2f} s "
+          f"({c['collisions'] / sim.wall_seconds:.3g} collisions/s, profiling included)")
+    syms = []
+    for m in pkgutil.iter_modules(K.__path__):
+        mod = importlib.import_module("evmd.kernels." + m.name)
+        for name, obj in vars(mod).items():
+            if not isinstance(obj, numba.core.registry.CPUDispatcher):
+                continue
+            for k, cres in enumerate(obj.overloads.values()):
+                lib = cres.library
+                try:
+                    blob = lib._get_compiled_object()  # private numba API; fresh compiles only
+                except Exception:
+                    continue
+                path = out / f"{m.name}.{name}.{k}.o"
+                path.write_bytes(blob)
+                nm = subprocess.run(["nm", "-S", "--defined-only", str(path)],
+                                    capture_output=True, text=True).stdout
+                for line in nm.splitlines():
+                    p = line.split()
+                    if len(p) == 4 and p[2] in "tT":
+                        addr = lib._codegen._engine.get_function_address(p[3])
+                        if addr:
+                            syms.append((addr, int(p[1], 16), p[3], str(path)))
+    with open(f"/tmp/perf-{os.getpid()}.map", "w") as f:
+        for addr, size, name, _ in sorted(syms):
+            f.write(f"{addr:x} {size:x} {name}\n")
+    with open(out / "symbols.txt", "w") as f:
+        for addr, size, name, path in sorted(syms):
+            f.write(f"{addr:x} {size:x} {name} {path}\n")
+
+
+def _pretty(mangled: str) -> str:
+    m = re.search(r"evmd7kernels(\d+)", mangled)
+    if not m:
+        return mangled[:60]
+    rest = mangled[m.end() - len(m.group(1)):]
+    parts = []
+    while rest and rest[0].isdigit():
+        k = re.match(r"\d+", rest).group()
+        parts.append(rest[len(k):len(k) + int(k)])
+        rest = rest[len(k) + int(k):]
+    return ".".join(parts)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=20000)
+    ap.add_argument("--eta", type=float, default=0.7)
+    ap.add_argument("--restitution", type=float, default=1.0)
+    ap.add_argument("--friction", type=float, default=0.0)
+    ap.add_argument("--duration", type=float, default=10.0, help="simulated time [time]")
+    ap.add_argument("--function", default="predict", help="kernel to annotate")
+    ap.add_argument("--top", type=int, default=15, help="instructions to show")
+    ap.add_argument("--_child", help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args._child:
+        _child(args, Path(args._child))
+        return
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp / "numba"))
+        data = tmp / "perf.data"
+        cmd = ["perf", "record", "-q", "-e", "cpu-clock", "-F", "4000", "-o", str(data),
+               sys.executable, __file__, "--_child", str(tmp)] + sys.argv[1:]
+        subprocess.run(cmd, env=env, check=True)
+        syms = []
+        for line in (tmp / "symbols.txt").read_text().splitlines():
+            a, s, name, path = line.split()
+            if not name.startswith(("_ZN7cpython", "cfunc.")):
+                syms.append((int(a, 16), int(s, 16), name, path))
+        ips = [int(x, 16) for x in subprocess.run(
+            ["perf", "script", "-i", str(data), "-F", "ip"], capture_output=True,
+            text=True).stdout.split()]
+        per = collections.Counter()
+        hits = collections.defaultdict(collections.Counter)
+        for ip in ips:
+            for a, s, name, _ in syms:
+                if a <= ip < a + s:
+                    per[name] += 1
+                    hits[name][ip - a] += 1
+                    break
+        total = sum(per.values())
+        print(f"\n{total} samples in evmd kernels ({len(ips)} in all, compilation included)")
+        for name, k in per.most_common(10):
+            print(f"  {100 * k / total:5.1f}%  {_pretty(name)}")
+        target = [t for t in syms if _pretty(t[2]).endswith("." + args.function)]
+        if not target:
+            return
+        a, s, name, path = max(target, key=lambda t: per[t[2]])
+        dis = subprocess.run(["objdump", "-d", "--no-show-raw-insn", path],
+                             capture_output=True, text=True).stdout
+        insn, inside = {}, False
+        for line in dis.splitlines():
+            if line.endswith(">:"):
+                inside = f"<{name}>:" in line
+            elif inside and ":" in line:
+                off, _, text = line.strip().partition(":")
+                try:
+                    insn[int(off, 16)] = re.sub(r"<[^>]*>", "", text.strip())[:70]
+                except ValueError:
+                    pass
+        n = sum(hits[name].values())
+        print(f"\nhottest instructions of {_pretty(name)} ({n} samples; a cache miss shows on "
+              f"the instruction after the load)")
+        for off, k in hits[name].most_common(args.top):
+            print(f"  {off:6x} {100 * k / n:5.1f}%  {insn.get(off, '?')}")
+
+
+if __name__ == "__main__":
+    main()
