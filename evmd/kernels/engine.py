@@ -120,7 +120,7 @@ def predict(pf, pe, pi, cal, head, link, large_ids, prm, i, s):
     _set_key(pf, pe, cal, i)
 
 
-@kernel
+@kernel(inline=True)
 def _predict_after_crossing(pf, pe, pi, cal, head, link, prm, i, s, d):
     """After i moved one cell in direction d, scan only the strip that became adjacent; the
     stored collision (valid or stale) stays unless a new one comes earlier."""
