@@ -49,7 +49,7 @@ FORCE_T = 5    # [time] next force kick (inf for unforced particles)
 FORCE_S = 6
 NE = 8
 
-# --- pi columns (int64)
+# --- pi columns (int32, 64-byte rows; 0-2 free since layout 2 moved COUNT and the links)
 CELL = 3       # cell index cx + ncx * cz
 PARTNER = 4    # collision partner, or a WALL_* code (< 0), or NO_PARTNER
 PCOUNT = 5     # partner's COUNT when the collision was predicted
