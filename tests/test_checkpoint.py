@@ -138,6 +138,10 @@ def test_python_api_checkpoint_roundtrip(tmp_path):
     assert all(np.array_equal(ref[k], got[k]) for k in ref)
     with pytest.raises(ValueError, match="operations"):
         evmd.Simulation.from_checkpoint(ckpt, operations=[])
+    # a checkpoint of another array layout (older evmd: no "layout" entry) is refused by name
+    old = {k: v for k, v in ckpt.items() if k != "layout"}
+    with pytest.raises(ValueError, match=r"checkpoint layout = 1 .* this evmd uses layout 2"):
+        evmd.Simulation.from_checkpoint(old, operations=[rc])
     # from_checkpoint bypasses __init__: it must set every attribute __init__ sets
     assert set(vars(c)) == set(vars(a))
 
