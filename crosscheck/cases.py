@@ -22,7 +22,7 @@ from .contact import ContactModel, thermal_max_speed
 from .driving import KickLaw, langevin_temperature
 from .evmd_side import run_evmd
 from .readback import read_frames
-from .states import NeedsDenseState, equilibrated_state, start_simulation
+from .states import NeedsDenseState, equilibrated_state
 
 CASES = ("temperature", "mobility", "front")
 

@@ -81,6 +81,38 @@ def new_strip(c_new, step, w, nc, periodic):
 
 
 @kernel(inline=True)
+def block_of(pi, prm, i):
+    """Cell ranges (xlo, xhi, xwrap, zlo, zhi, zwrap; see cell_range) of the block disk i
+    scans: its own and the 8 surrounding cells, or a large particle's wider window."""
+    c = pi[i, CELL]
+    large = pi[i, LARGE] != 0
+    wx = prm.winx if large else 1
+    wz = prm.winz if large else 1
+    xlo, xhi, xw = cell_range(c % prm.ncx, wx, prm.ncx, prm.periodic_x)
+    zlo, zhi, zw = cell_range(c // prm.ncx, wz, prm.ncz, prm.periodic_z)
+    return xlo, xhi, xw, zlo, zhi, zw
+
+
+@kernel(inline=True)
+def strip_of(pi, prm, i, d):
+    """Cell ranges (as block_of) of the strip that became adjacent to disk i when it moved one
+    cell in direction d (0:-x 1:+x 2:-z 3:+z); empty (lo > hi) if none."""
+    c = pi[i, CELL]
+    cx = c % prm.ncx
+    cz = c // prm.ncx
+    large = pi[i, LARGE] != 0
+    wx = prm.winx if large else 1
+    wz = prm.winz if large else 1
+    if d < 2:
+        xlo, xhi, xw = new_strip(cx, 1 if d == 1 else -1, wx, prm.ncx, prm.periodic_x)
+        zlo, zhi, zw = cell_range(cz, wz, prm.ncz, prm.periodic_z)
+    else:
+        xlo, xhi, xw = cell_range(cx, wx, prm.ncx, prm.periodic_x)
+        zlo, zhi, zw = new_strip(cz, 1 if d == 3 else -1, wz, prm.ncz, prm.periodic_z)
+    return xlo, xhi, xw, zlo, zhi, zw
+
+
+@kernel(inline=True)
 def wrap(k, nc):
     """k mod nc for k in [-nc, 2 nc)."""
     if k < 0:

@@ -12,9 +12,9 @@ disk takes part at rate f_dr on average. xi is Gaussian, zero mean, unit varianc
 
 
 from .boundaries import minimum_image
-from .cells import cell_range
+from .cells import block_of
 from .dynamics import decay, position_at
-from .layout import CELL, COUNT, INV_MASS, KICKABLE, LARGE, MASS, NXT, RADIUS, UX, UZ
+from .layout import COUNT, INV_MASS, KICKABLE, MASS, NXT, RADIUS, UX, UZ
 from ._jit import kernel
 
 
@@ -30,11 +30,7 @@ def _gap(pf, prm, i, j, s):
 @kernel
 def _neighbours(pf, pi, head, link, large_ids, prm, i, s, gap_max, pick):
     """Kickable disks near i with gap < gap_max: their number if pick < 0, else the pick-th."""
-    c = pi[i, CELL]
-    wx = prm.winx if pi[i, LARGE] else 1
-    wz = prm.winz if pi[i, LARGE] else 1
-    xlo, xhi, xw = cell_range(c % prm.ncx, wx, prm.ncx, prm.periodic_x)
-    zlo, zhi, zw = cell_range(c // prm.ncx, wz, prm.ncz, prm.periodic_z)
+    xlo, xhi, xw, zlo, zhi, zw = block_of(pi, prm, i)
     n = 0
     for kz in range(zlo, zhi + 1):
         ccz = kz % prm.ncz if zw else kz

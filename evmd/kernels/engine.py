@@ -21,7 +21,7 @@ import numpy as np
 from . import calendar
 from .boundaries import minimum_image, reflect
 from .cells import build as build_cells
-from .cells import cell_range, crossing_ds, move_to_neighbour, new_strip, scan_block
+from .cells import block_of, crossing_ds, move_to_neighbour, scan_block, strip_of
 from .driving import apply_impulse, choose_partner
 from .dynamics import decay, event_s, pair_contact_ds, s_of_t, stream, t_of_s, wall_contact_ds
 from .interactions import collide, wall_restitution_for
@@ -29,7 +29,7 @@ from .layout import (
     C_COLLISIONS, C_CROSSINGS, C_EVENTS, C_FORCE_KICKS, C_GUARDED, C_KICK_FALLBACK, C_KICKS,
     C_STALE, C_WALL, CELL, COLL_S, COUNT, CROSS_DIR, CROSS_S, F_FORCE_IMPULSE_X,
     F_FORCE_IMPULSE_Z, F_KICK_ENERGY, F_VIRIAL, F_WALL_IMPULSE, FORCE_S, FORCE_T,
-    KICK_S, KICK_T, LARGE, LAST_COLL, MASS, NO_PARTNER, PARTNER, PCOUNT, RADIUS,
+    KICK_S, KICK_T, LAST_COLL, MASS, NO_PARTNER, PARTNER, PCOUNT, RADIUS,
     SCLOCK, SPECIES, ST_BUDGET, ST_DONE, ST_NAN, ST_WATCHDOG, UX, UZ, WALL_XHI, WALL_XLO,
     WALL_ZHI, WALL_ZLO, X, Z,
 )
@@ -101,12 +101,7 @@ def predict(pf, pe, pi, cal, head, link, large_ids, prm, i, s):
         if ds < best:
             best = ds
             bestj = WALL_ZLO if pf[i, UZ] < 0.0 else WALL_ZHI
-    c = pi[i, CELL]
-    large = pi[i, LARGE] != 0
-    wx = prm.winx if large else 1
-    wz = prm.winz if large else 1
-    xlo, xhi, xw = cell_range(c % prm.ncx, wx, prm.ncx, prm.periodic_x)
-    zlo, zhi, zw = cell_range(c // prm.ncx, wz, prm.ncz, prm.periodic_z)
+    xlo, xhi, xw, zlo, zhi, zw = block_of(pi, prm, i)
     best, bestj = scan_block(pf, pi, head, link, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, best, bestj,
                              _pair_ds)
     for j in large_ids:
@@ -124,18 +119,7 @@ def predict(pf, pe, pi, cal, head, link, large_ids, prm, i, s):
 def _predict_after_crossing(pf, pe, pi, cal, head, link, prm, i, s, d):
     """After i moved one cell in direction d, scan only the strip that became adjacent; the
     stored collision (valid or stale) stays unless a new one comes earlier."""
-    c = pi[i, CELL]
-    cx = c % prm.ncx
-    cz = c // prm.ncx
-    large = pi[i, LARGE] != 0
-    wx = prm.winx if large else 1
-    wz = prm.winz if large else 1
-    if d < 2:
-        xlo, xhi, xw = new_strip(cx, 1 if d == 1 else -1, wx, prm.ncx, prm.periodic_x)
-        zlo, zhi, zw = cell_range(cz, wz, prm.ncz, prm.periodic_z)
-    else:
-        xlo, xhi, xw = cell_range(cx, wx, prm.ncx, prm.periodic_x)
-        zlo, zhi, zw = new_strip(cz, 1 if d == 3 else -1, wz, prm.ncz, prm.periodic_z)
+    xlo, xhi, xw, zlo, zhi, zw = strip_of(pi, prm, i, d)
     if xlo <= xhi and zlo <= zhi:
         best, bestj = scan_block(pf, pi, head, link, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, INF,
                                  NO_PARTNER, _pair_ds)

@@ -30,11 +30,11 @@ import numpy as np
 from . import calendar
 from .boundaries import minimum_image
 from .cells import build as build_cells
-from .cells import cell_range, crossing_ds, move_to_neighbour, new_strip, scan_block
+from .cells import block_of, crossing_ds, move_to_neighbour, scan_block, strip_of
 from .dynamics import position_at, stream
 from .layout import (
     C_COLLISIONS, C_CROSSINGS, C_EVENTS, C_STALE, C_WALL, CELL, COLL_S, COUNT, CROSS_DIR,
-    CROSS_S, INV_MASS, LARGE, MASS, NO_PARTNER, PARTNER, PCOUNT, RADIUS, SCLOCK, ST_BUDGET,
+    CROSS_S, INV_MASS, MASS, NO_PARTNER, PARTNER, PCOUNT, RADIUS, SCLOCK, ST_BUDGET,
     ST_DONE, ST_NAN, UX, UZ, WALL_XHI, WALL_XLO, WALL_ZHI, WALL_ZLO, X, Z,
 )
 from ._jit import kernel
@@ -162,12 +162,7 @@ def predict(pf, pe, pi, cal, head, link, large_ids, gp, i, t):
         if dt < best:
             best = dt
             bestj = WALL_ZHI if side == 1 else WALL_ZLO
-    c = pi[i, CELL]
-    large = pi[i, LARGE] != 0
-    wx = gp.winx if large else 1
-    wz = gp.winz if large else 1
-    xlo, xhi, xw = cell_range(c % gp.ncx, wx, gp.ncx, gp.periodic_x)
-    zlo, zhi, zw = cell_range(c // gp.ncx, wz, gp.ncz, gp.periodic_z)
+    xlo, xhi, xw, zlo, zhi, zw = block_of(pi, gp, i)
     best, bestj = scan_block(pf, pi, head, link, gp, i, t, xlo, xhi, xw, zlo, zhi, zw, best, bestj,
                              _pair_dt)
     for j in large_ids:
@@ -183,18 +178,7 @@ def predict(pf, pe, pi, cal, head, link, large_ids, gp, i, t):
 def _predict_after_crossing(pf, pe, pi, cal, head, link, gp, i, t, d):
     """Scan only the strip of cells that became adjacent; keep the stored collision unless
     the strip holds an earlier one."""
-    c = pi[i, CELL]
-    cx = c % gp.ncx
-    cz = c // gp.ncx
-    large = pi[i, LARGE] != 0
-    wx = gp.winx if large else 1
-    wz = gp.winz if large else 1
-    if d < 2:
-        xlo, xhi, xw = new_strip(cx, 1 if d == 1 else -1, wx, gp.ncx, gp.periodic_x)
-        zlo, zhi, zw = cell_range(cz, wz, gp.ncz, gp.periodic_z)
-    else:
-        xlo, xhi, xw = cell_range(cx, wx, gp.ncx, gp.periodic_x)
-        zlo, zhi, zw = new_strip(cz, 1 if d == 3 else -1, wz, gp.ncz, gp.periodic_z)
+    xlo, xhi, xw, zlo, zhi, zw = strip_of(pi, gp, i, d)
     best = pe[i, COLL_S] - t
     bestj = pi[i, PARTNER]
     pcount = pi[i, PCOUNT]
@@ -332,7 +316,6 @@ def synchronise(w, t):
     """Stream every particle to t and restart the clocks at 0 (the driver then starts a new
     epoch with lam0 = lambda(t))."""
     pf = w.pf
-    pe = w.pe
     for i in range(pf.shape[0]):
         stream(pf, i, t)
         pf[i, SCLOCK] = 0.0

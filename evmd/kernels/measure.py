@@ -3,8 +3,8 @@
 import numpy as np
 
 from .boundaries import minimum_image
-from .cells import cell_range, wrap
-from .layout import CELL, LARGE, NXT, RADIUS, X, Z
+from .cells import block_of, wrap
+from .layout import LARGE, NXT, RADIUS, X, Z
 from ._jit import kernel
 
 
@@ -27,11 +27,7 @@ def min_gap(w, prm):
     bj = -1
     for i in range(pf.shape[0]):
         large = pi[i, LARGE] != 0
-        c = pi[i, CELL]
-        wx = prm.winx if large else 1
-        wz = prm.winz if large else 1
-        xlo, xhi, xw = cell_range(c % prm.ncx, wx, prm.ncx, prm.periodic_x)
-        zlo, zhi, zw = cell_range(c // prm.ncx, wz, prm.ncz, prm.periodic_z)
+        xlo, xhi, xw, zlo, zhi, zw = block_of(pi, prm, i)
         for kz in range(zlo, zhi + 1):
             cz = wrap(kz, prm.ncz) if zw else kz
             for kx in range(xlo, xhi + 1):
