@@ -453,11 +453,9 @@ class Simulation:
         arrays = {}
         for name in World._fields:
             a = np.asarray(ckpt["world"][name], dtype=L.WORLD_DTYPES[name])
-            if a.ndim == 2:
-                a = L.rows(*a.shape, a.dtype, fill=a)
-            else:
-                a = np.array(a, copy=True)
-            arrays[name] = a
+            # fresh, cache-line aligned copies, as __init__ makes them
+            arrays[name] = L.rows(len(a), a[0].size if a.ndim == 2 else 1, a.dtype,
+                                  fill=a.reshape(len(a), -1)).reshape(a.shape)
         sim.w = World(**arrays)
         sim._operations = []
         sim.wall_seconds = float(ckpt["wall_seconds"])
