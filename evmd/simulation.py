@@ -454,8 +454,11 @@ class Simulation:
         for name in World._fields:
             a = np.asarray(ckpt["world"][name], dtype=L.WORLD_DTYPES[name])
             # fresh, cache-line aligned copies, as __init__ makes them
-            arrays[name] = L.rows(len(a), a[0].size if a.ndim == 2 else 1, a.dtype,
-                                  fill=a.reshape(len(a), -1)).reshape(a.shape)
+            if a.size == 0:
+                arrays[name] = np.array(a, copy=True)
+            else:
+                arrays[name] = L.rows(len(a), a.size // len(a), a.dtype,
+                                      fill=a.reshape(len(a), -1)).reshape(a.shape)
         sim.w = World(**arrays)
         sim._operations = []
         sim.wall_seconds = float(ckpt["wall_seconds"])
