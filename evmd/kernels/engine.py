@@ -50,7 +50,7 @@ def _pair_ds(pf, prm, j, s, xi, zi, uxi, uzi, ri):
 
 
 @kernel(inline=True)
-def _earliest(pf, pe, i):
+def _earliest(pe, i):
     k = pe[i, COLL_S]
     if pe[i, CROSS_S] < k:
         k = pe[i, CROSS_S]
@@ -62,12 +62,12 @@ def _earliest(pf, pe, i):
 
 
 @kernel(inline=True)
-def _set_key(pf, pe, cal, i):
-    calendar.update(cal, i, _earliest(pf, pe, i))
+def _set_key(pe, cal, i):
+    calendar.update(cal, i, _earliest(pe, i))
 
 
 @kernel(inline=True)
-def _store_collision(pf, pe, pi, link, prm, i, s, best, bestj):
+def _store_collision(pe, pi, link, prm, i, s, best, bestj):
     sc = event_s(s, best, prm.gamma)
     pe[i, COLL_S] = sc
     if sc == INF:
@@ -110,9 +110,9 @@ def predict(pf, pe, pi, cal, head, link, large_ids, prm, i, s):
             if ds < best:
                 best = ds
                 bestj = j
-    _store_collision(pf, pe, pi, link, prm, i, s, best, bestj)
+    _store_collision(pe, pi, link, prm, i, s, best, bestj)
     _store_crossing(pf, pe, pi, prm, i, s)
-    _set_key(pf, pe, cal, i)
+    _set_key(pe, cal, i)
 
 
 @kernel(inline=True)
@@ -124,9 +124,9 @@ def _predict_after_crossing(pf, pe, pi, cal, head, link, prm, i, s, d):
         best, bestj = scan_block(pf, pi, head, link, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, INF,
                                  NO_PARTNER, _pair_ds)
         if event_s(s, best, prm.gamma) < pe[i, COLL_S]:
-            _store_collision(pf, pe, pi, link, prm, i, s, best, bestj)
+            _store_collision(pe, pi, link, prm, i, s, best, bestj)
     _store_crossing(pf, pe, pi, prm, i, s)
-    _set_key(pf, pe, cal, i)
+    _set_key(pe, cal, i)
 
 
 # ----------------------------------------------------------------------------- event handlers
@@ -307,7 +307,7 @@ def rebase(w, prm, s_e):
         pe[i, KICK_S] = s_of_t(pe[i, KICK_T], prm.gamma)
         pe[i, FORCE_T] -= t_e
         pe[i, FORCE_S] = s_of_t(pe[i, FORCE_T], prm.gamma)
-        calendar.set_leaf(w.cal, i, _earliest(pf, pe, i))
+        calendar.set_leaf(w.cal, i, _earliest(pe, i))
     calendar.build(w.cal, n)
 
 
