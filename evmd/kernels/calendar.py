@@ -77,12 +77,6 @@ def update(cal, i, key):
 
 
 @kernel(inline=True)
-def key_of(cal, i):
-    """Scheduled time of particle i."""
-    return cal[cal.shape[0] // 2 + 2 * i]
-
-
-@kernel(inline=True)
 def top(cal):
     """(index, time) of the earliest event."""
     return int(cal[3]), cal[2]

@@ -148,6 +148,23 @@ def scan_block(pf, pi, head, link, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, best, 
     return best, bestj
 
 
+@kernel(inline=True)
+def scan_neighbours(pf, pi, head, link, large_ids, prm, i, s, best, bestj, pair_delay):
+    """Earliest contact of disk i (streamed to s) with every disk that can reach it: the disks
+    of its cell block (block_of) and the large particles, which are not in the cell lists.
+    Merged into (best, bestj); ``pair_delay`` as in scan_block."""
+    xlo, xhi, xw, zlo, zhi, zw = block_of(pi, prm, i)
+    best, bestj = scan_block(pf, pi, head, link, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, best,
+                             bestj, pair_delay)
+    for j in large_ids:
+        if j != i:
+            d = pair_delay(pf, prm, j, s, pf[i, X], pf[i, Z], pf[i, UX], pf[i, UZ], pf[i, RADIUS])
+            if d < best:
+                best = d
+                bestj = j
+    return best, bestj
+
+
 @kernel
 def build(pf, pi, head, link, prm):
     """Fill the lists from positions (all particles at the same time)."""

@@ -21,7 +21,7 @@ import numpy as np
 from . import calendar
 from .boundaries import minimum_image, reflect
 from .cells import build as build_cells
-from .cells import block_of, crossing_ds, move_to_neighbour, scan_block, strip_of
+from .cells import crossing_ds, move_to_neighbour, scan_block, scan_neighbours, strip_of
 from .driving import apply_impulse, choose_partner
 from .dynamics import decay, event_s, pair_contact_ds, s_of_t, stream, t_of_s, wall_contact_ds
 from .interactions import collide, wall_restitution_for
@@ -101,15 +101,7 @@ def predict(pf, pe, pi, cal, head, link, large_ids, prm, i, s):
         if ds < best:
             best = ds
             bestj = WALL_ZLO if pf[i, UZ] < 0.0 else WALL_ZHI
-    xlo, xhi, xw, zlo, zhi, zw = block_of(pi, prm, i)
-    best, bestj = scan_block(pf, pi, head, link, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, best, bestj,
-                             _pair_ds)
-    for j in large_ids:
-        if j != i:
-            ds = _pair_ds(pf, prm, j, s, x, z, pf[i, UX], pf[i, UZ], r)
-            if ds < best:
-                best = ds
-                bestj = j
+    best, bestj = scan_neighbours(pf, pi, head, link, large_ids, prm, i, s, best, bestj, _pair_ds)
     _store_collision(pe, pi, link, prm, i, s, best, bestj)
     _store_crossing(pf, pe, pi, prm, i, s)
     _set_key(pe, cal, i)

@@ -30,7 +30,7 @@ import numpy as np
 from . import calendar
 from .boundaries import minimum_image
 from .cells import build as build_cells
-from .cells import block_of, crossing_ds, move_to_neighbour, scan_block, strip_of
+from .cells import crossing_ds, move_to_neighbour, scan_block, scan_neighbours, strip_of
 from .dynamics import position_at, stream
 from .layout import (
     C_COLLISIONS, C_CROSSINGS, C_EVENTS, C_STALE, C_WALL, CELL, COLL_S, COUNT, CROSS_DIR,
@@ -162,15 +162,7 @@ def predict(pf, pe, pi, cal, head, link, large_ids, gp, i, t):
         if dt < best:
             best = dt
             bestj = WALL_ZHI if side == 1 else WALL_ZLO
-    xlo, xhi, xw, zlo, zhi, zw = block_of(pi, gp, i)
-    best, bestj = scan_block(pf, pi, head, link, gp, i, t, xlo, xhi, xw, zlo, zhi, zw, best, bestj,
-                             _pair_dt)
-    for j in large_ids:
-        if j != i:
-            dt = _pair_dt(pf, gp, j, t, x, z, pf[i, UX], pf[i, UZ], r)
-            if dt < best:
-                best = dt
-                bestj = j
+    best, bestj = scan_neighbours(pf, pi, head, link, large_ids, gp, i, t, best, bestj, _pair_dt)
     _store(pf, pe, pi, link, cal, gp, i, t, best, bestj)
 
 
