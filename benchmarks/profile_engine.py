@@ -94,6 +94,8 @@ def main():
     ap.add_argument("--duration", type=float, default=10.0, help="simulated time [time]")
     ap.add_argument("--function", default="predict", help="kernel to annotate")
     ap.add_argument("--top", type=int, default=15, help="instructions to show")
+    ap.add_argument("--context", type=int, default=0,
+                    help="also show this many instructions before each of the 3 hottest")
     ap.add_argument("--_child", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args._child:
@@ -147,6 +149,12 @@ def main():
               f"the instruction after the load)")
         for off, k in hits[name].most_common(args.top):
             print(f"  {off:6x} {100 * k / n:5.1f}%  {insn.get(off, '?')}")
+        offs = sorted(insn)
+        for off, k in hits[name].most_common(3 if args.context else 0):
+            at = offs.index(off) if off in insn else 0
+            print(f"\ncontext of {off:x}:")
+            for o in offs[max(at - args.context, 0):at + 2]:
+                print(f"  {o:6x} {100 * hits[name][o] / n:5.1f}%  {insn[o]}")
 
 
 if __name__ == "__main__":

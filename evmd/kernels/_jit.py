@@ -7,11 +7,71 @@ every use of an array argument is pure overhead (about a third of the time per e
 measured: 314 -> 210 ns per prediction at N=2000, eta=0.7). ``_nrt`` is a private numba
 option; if a numba release drops it we fall back to the default, which is slower but gives
 bitwise the same results. EVMD_NUMBA_NRT=1 forces the default (for debugging).
+
+The on-disk cache is keyed on the sources of *all* kernel modules, not only the module that
+defines a kernel. numba's own key is the defining file alone, but the kernels inline each
+other across modules (engine.predict inlines cells.scan_block and dynamics.pair_contact_ds):
+with numba's key, editing cells.py left engine.predict running the old code from the cache
+(seen: a reverted experiment kept its speed until the cache was deleted).
 """
 
+import hashlib
 import os
+from pathlib import Path
 
 import numba as nb
+from numba.core import caching
+
+KERNEL_DIR = Path(__file__).resolve().parent
+
+
+def sources_stamp(directory=KERNEL_DIR):
+    """SHA-256 over the names and contents of every ``*.py`` in ``directory``: the cache key
+    of every kernel defined there."""
+    h = hashlib.sha256()
+    for path in sorted(Path(directory).glob("*.py")):
+        h.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+_STAMP = sources_stamp()
+
+
+class _KernelsStamp:
+    """Mixin for numba cache locators: the freshness stamp of a kernel is that of the
+    whole kernels package."""
+
+    def get_source_stamp(self):
+        return ("evmd-kernels", _STAMP)
+
+
+def _locator_classes():
+    # numba's own locators, in numba's order, with the package-wide stamp; a numba without
+    # these (private) names gets None and the default cache.
+    try:
+        bases = list(caching.CacheImpl._locator_classes)
+        return [type("Kernels" + b.__name__, (_KernelsStamp, b), {"__module__": __name__})
+                for b in bases]
+    except AttributeError:
+        return None
+
+
+_LOCATORS = _locator_classes()
+
+
+def _enable_cache(dispatcher):
+    """Give ``dispatcher`` a numba function cache keyed on all kernel sources."""
+    if _LOCATORS is None:
+        dispatcher.enable_caching()
+        return
+
+    class _Impl(caching.CompileResultCacheImpl):
+        _locator_classes = _LOCATORS
+
+    class _Cache(caching.FunctionCache):
+        _impl_class = _Impl
+
+    dispatcher._cache = _Cache(dispatcher.py_func)
 
 
 def _nrt_off_supported():
@@ -31,7 +91,7 @@ def _nrt_off_supported():
 
 
 NRT_OFF = _nrt_off_supported()
-_OPTS = {"cache": True}
+_OPTS = {}
 if NRT_OFF:
     _OPTS["_nrt"] = False
 
@@ -43,6 +103,9 @@ def kernel(fn=None, *, inline=False):
         opts["inline"] = "always"
 
     def wrap(f):
-        return nb.njit(**opts)(f)
+        dispatcher = nb.njit(**opts)(f)
+        _enable_cache(dispatcher)
+        return dispatcher
 
     return wrap(fn) if fn is not None else wrap
+
