@@ -85,3 +85,34 @@ def test_start_state_files_are_read_in_any_order(tmp_path):
     path2 = write_states(tmp_path / "w.h5", [wrong])
     with pytest.raises(ConfigError, match="particle radii"):
         evmd.Simulation(cfg.replace(system={"initial": str(path2)}))
+
+
+def test_prefetch_changes_nothing_but_speed():
+    """Cache prefetches (Params.prefetch, on when the arrays outgrow L2) are hints to the CPU
+    only: a driven run with the intruder (kicks, force kicks, walls, the large particle's
+    window) is bit for bit the same with them forced on and off."""
+    cfg = {"system": {"n": 400, "packing_fraction": 0.6}, "run": {"seed": 7},
+           "dynamics": {"restitution": 0.8, "friction": 0.5},
+           "intruder": {"enabled": True, "force": 5.0}}
+    sims = []
+    for flag in (False, True):
+        sim = evmd.Simulation(cfg)
+        sim.prm = sim.prm._replace(prefetch=flag)
+        sim.run(duration=10.0)
+        sims.append(sim)
+    a, b = sims
+    assert a.counters["collisions"] > 2000 and a.counters["force_kicks"] > 0
+    assert a.counters == b.counters
+    assert np.array_equal(a.positions, b.positions)
+    assert np.array_equal(a.velocities, b.velocities)
+
+
+def test_prefetch_rule_follows_the_l2_size():
+    """On for a World larger than L2, off for a small one; the L2 size is read or defaulted."""
+    from evmd.kernels import layout as L
+
+    assert L.cache_bytes(2) >= 64 << 10
+    small = evmd.Simulation({"system": {"n": 100, "packing_fraction": 0.3}})
+    assert not small.prm.prefetch
+    big_world = [np.zeros(L.cache_bytes(2) // 8 + 1)]
+    assert L.prefetch_wanted(big_world)

@@ -109,3 +109,33 @@ def kernel(fn=None, *, inline=False):
 
     return wrap(fn) if fn is not None else wrap
 
+
+# --- a hardware hint the kernels use (numba has no prefetch of its own)
+from llvmlite import ir  # noqa: E402
+from numba.core import cgutils, types  # noqa: E402
+from numba.extending import intrinsic  # noqa: E402
+
+
+@intrinsic
+def prefetch_row(typingctx, arr, row):
+    """Hint the CPU to start loading the cache line of arr[row] (arr[row, 0] for a 2-D
+    array) while other work goes on (llvm.prefetch: read, keep in all cache levels). No
+    bounds check is needed (a prefetch never faults) and results do not change."""
+    sig = types.void(arr, row)
+
+    def codegen(context, builder, signature, args):
+        aryty, rowty = signature.args
+        ary = context.make_array(aryty)(context, builder, args[0])
+        zero = context.get_constant(types.intp, 0)
+        idx = context.cast(builder, args[1], rowty, types.intp)
+        ptr = cgutils.get_item_pointer(context, builder, aryty, ary,
+                                       [idx] + [zero] * (aryty.ndim - 1))
+        i8p = ir.IntType(8).as_pointer()
+        i32 = ir.IntType(32)
+        fn = cgutils.get_or_insert_function(
+            builder.module, ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32]),
+            "llvm.prefetch.p0")
+        builder.call(fn, [builder.bitcast(ptr, i8p), i32(0), i32(3), i32(1)])
+        return context.get_dummy_value()
+
+    return sig, codegen

@@ -13,7 +13,7 @@ winner is unchanged, so a typical update touches a few levels.
 import numpy as np
 
 from .layout import rows
-from ._jit import kernel
+from ._jit import kernel, prefetch_row
 
 
 def tree_size(n):
@@ -73,6 +73,18 @@ def update(cal, i, key):
             break
         cal[2 * k] = kk
         cal[2 * k + 1] = ww
+        k >>= 1
+
+
+@kernel(inline=True)
+def prefetch_path(cal, i, levels):
+    """Start loading the lowest ``levels`` nodes above leaf i, which an update of i climbs
+    through (the upper levels are shared by all climbs and stay in cache)."""
+    k = (cal.shape[0] // 4 + i) >> 1
+    for _ in range(levels):
+        if k < 1:
+            break
+        prefetch_row(cal, 4 * k)
         k >>= 1
 
 

@@ -10,7 +10,7 @@ import numpy as np
 
 from .dynamics import boundary_crossing_ds
 from .layout import CELL, IMAGE_X, IMAGE_Z, LARGE, NXT, PRV, RADIUS, UX, UZ, X, Z
-from ._jit import kernel
+from ._jit import kernel, prefetch_row
 
 INF = np.inf
 
@@ -133,6 +133,15 @@ def scan_block(pf, pi, head, link, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, best, 
     uxi = pf[i, UX]
     uzi = pf[i, UZ]
     ri = pf[i, RADIUS]
+    if prm.prefetch:
+        # start the first disk of every cell loading before the scan walks the lists
+        for kz in range(zlo, zhi + 1):
+            cz = wrap(kz, prm.ncz) if zw else kz
+            for kx in range(xlo, xhi + 1):
+                j = head[(wrap(kx, prm.ncx) if xw else kx) + prm.ncx * cz]
+                if j >= 0:
+                    prefetch_row(pf, j)
+                    prefetch_row(link, j)
     for kz in range(zlo, zhi + 1):
         cz = wrap(kz, prm.ncz) if zw else kz
         for kx in range(xlo, xhi + 1):

@@ -33,7 +33,7 @@ from .layout import (
     SCLOCK, SPECIES, ST_BUDGET, ST_DONE, ST_NAN, ST_WATCHDOG, UX, UZ, WALL_XHI, WALL_XLO,
     WALL_ZHI, WALL_ZLO, X, Z,
 )
-from ._jit import kernel
+from ._jit import kernel, prefetch_row
 
 INF = np.inf
 
@@ -86,6 +86,8 @@ def _store_crossing(pf, pe, pi, prm, i, s):
 @kernel
 def predict(pf, pe, pi, cal, head, link, large_ids, prm, i, s):
     """All events of particle i (already streamed to s): walls, cells, large particles."""
+    if prm.prefetch:
+        calendar.prefetch_path(cal, i, 6)  # climbed at the end, by _set_key
     best = INF
     bestj = NO_PARTNER
     x = pf[i, X]
@@ -219,6 +221,12 @@ def advance(w, prm, rng, s_end, max_events, watch_events, max_event_rate):
     n_watch = 0
     while True:
         i, s = calendar.top(cal)
+        if prm.prefetch:
+            # the event disk's rows are read one after the other: start all four loads now
+            prefetch_row(pe, i)
+            prefetch_row(pi, i)
+            prefetch_row(pf, i)
+            prefetch_row(link, i)
         if not (s < s_end):
             if math.isnan(s):
                 return ST_NAN, s, n_done

@@ -131,8 +131,40 @@ Params = namedtuple(
         "kick_mean_interval",  # mean time between kicks a particle starts [time]
         "kick_range",          # pair kicks: partner gap (r - sigma) below this [R_s]
         "force_interval",      # Delta t between force kicks (Eq. 3) [time]
+        "prefetch",            # bool: issue cache prefetches (prefetch_wanted); no effect on results
     ],
 )
+
+
+def cache_bytes(level=2, default=1 << 20):
+    """Size of the data (or unified) cache of this level on CPU 0 (Linux sysfs), else default."""
+    import glob
+
+    for d in sorted(glob.glob("/sys/devices/system/cpu/cpu0/cache/index*")):
+        try:
+            with open(d + "/level") as f:
+                lev = int(f.read())
+            with open(d + "/type") as f:
+                kind = f.read().strip()
+            with open(d + "/size") as f:
+                size = f.read().strip()
+        except (OSError, ValueError):
+            continue
+        if lev == level and kind in ("Data", "Unified"):
+            mult = {"K": 1 << 10, "M": 1 << 20, "G": 1 << 30}.get(size[-1:], 1)
+            try:
+                return int(size.rstrip("KMG")) * mult
+            except ValueError:
+                break
+    return default
+
+
+def prefetch_wanted(world):
+    """Prefetch when the World's arrays outgrow the L2 cache: the rows of an event's disks
+    then come from L3 one after another, and starting their loads early hides most of that
+    (docs/performance.md: +35-50% at N = 200000). With everything in L2 the extra
+    instructions only cost (-5% at N = 2000)."""
+    return sum(a.nbytes for a in world) > cache_bytes(2)
 
 # Partner codes for wall collisions and "nothing scheduled".
 NO_PARTNER = -1
