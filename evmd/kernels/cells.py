@@ -123,6 +123,25 @@ def wrap(k, nc):
 
 
 @kernel(inline=True)
+def _prefetch_cells(pf, head, link, prm, xlo, xhi, xw, zlo, zhi, zw):
+    for kz in range(zlo, zhi + 1):
+        cz = wrap(kz, prm.ncz) if zw else kz
+        for kx in range(xlo, xhi + 1):
+            j = head[(wrap(kx, prm.ncx) if xw else kx) + prm.ncx * cz]
+            if j >= 0:
+                prefetch_row(pf, j)
+                prefetch_row(link, j)
+
+
+@kernel(inline=True)
+def prefetch_block(pf, pi, head, link, prm, i):
+    """Start loading the first disk of every cell of i's block (block_of), so that a scan of
+    it later finds them in cache."""
+    xlo, xhi, xw, zlo, zhi, zw = block_of(pi, prm, i)
+    _prefetch_cells(pf, head, link, prm, xlo, xhi, xw, zlo, zhi, zw)
+
+
+@kernel(inline=True)
 def scan_block(pf, pi, head, link, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, best, bestj, pair_delay):
     """Earliest contact of disk i (streamed to s) with the disks of a block of cells (ranges
     from cell_range / new_strip). ``pair_delay(pf, prm, j, s, xi, zi, uxi, uzi, ri)`` is the
@@ -135,13 +154,7 @@ def scan_block(pf, pi, head, link, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, best, 
     ri = pf[i, RADIUS]
     if prm.prefetch:
         # start the first disk of every cell loading before the scan walks the lists
-        for kz in range(zlo, zhi + 1):
-            cz = wrap(kz, prm.ncz) if zw else kz
-            for kx in range(xlo, xhi + 1):
-                j = head[(wrap(kx, prm.ncx) if xw else kx) + prm.ncx * cz]
-                if j >= 0:
-                    prefetch_row(pf, j)
-                    prefetch_row(link, j)
+        _prefetch_cells(pf, head, link, prm, xlo, xhi, xw, zlo, zhi, zw)
     for kz in range(zlo, zhi + 1):
         cz = wrap(kz, prm.ncz) if zw else kz
         for kx in range(xlo, xhi + 1):

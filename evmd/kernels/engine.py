@@ -21,7 +21,9 @@ import numpy as np
 from . import calendar
 from .boundaries import minimum_image, reflect
 from .cells import build as build_cells
-from .cells import crossing_ds, move_to_neighbour, scan_block, scan_neighbours, strip_of
+from .cells import (
+    crossing_ds, move_to_neighbour, prefetch_block, scan_block, scan_neighbours, strip_of,
+)
 from .driving import apply_impulse, choose_partner
 from .dynamics import decay, event_s, pair_contact_ds, s_of_t, stream, t_of_s, wall_contact_ds
 from .interactions import collide, wall_restitution_for
@@ -249,6 +251,10 @@ def advance(w, prm, rng, s_end, max_events, watch_events, max_event_rate):
         if s == pe[i, COLL_S]:
             j = pi[i, PARTNER]
             if j >= 0:
+                if prm.prefetch:
+                    prefetch_row(pf, j)
+                    prefetch_row(pe, j)
+                    prefetch_row(pi, j)
                 if link[j, COUNT] != pi[i, PCOUNT]:
                     counters[C_STALE] += 1
                     stream(pf, i, s)
@@ -264,6 +270,8 @@ def advance(w, prm, rng, s_end, max_events, watch_events, max_event_rate):
             b = _kick(pf, pe, pi, head, link, large_ids, counters, accum, prm, i, s, rng)
         else:
             _force_kick(pf, pe, pi, link, force, counters, accum, prm, i, s)
+        if prm.prefetch and a >= 0 and b >= 0:
+            prefetch_block(pf, pi, head, link, prm, b)  # scanned after a's prediction
         for k in range(2):
             q = a if k == 0 else b
             if q >= 0:
