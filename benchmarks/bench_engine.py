@@ -5,6 +5,8 @@
     python benchmarks/bench_engine.py --compile  # cold compile and cached load times
     python benchmarks/bench_engine.py --cases 2000:0.7 20000:0.7 20000:0.5 --repeat 3
                                                  # elastic cases only, best of 3 (A/B tests)
+    python benchmarks/bench_engine.py --prefetch-levels 10000:0.7 50000:0.7
+                                                 # each prefetch level, switched in one process
 
 Each case: build the state, run a warm-up, then time ``--events`` events inside the kernel
 (Simulation.wall_seconds: time spent in the event loop, compilation and Python excluded).
@@ -64,6 +66,25 @@ def best_of(n, eta, repeat, duration=None):
     return best
 
 
+def prefetch_levels(n, eta, rounds=6):
+    """Median and best collisions/s (CPU time) of each prefetch level (Params.prefetch),
+    switched between consecutive runs of one simulation: the same code and the same
+    process, so host noise hits all levels alike."""
+    import statistics
+
+    sim = Simulation(case_config(n, eta, 1.0, 0.0))
+    dur = 1e6 / sim.derived.expected_event_rate
+    sim.run(duration=dur)
+    res = {0: [], 1: [], 2: []}
+    for _ in range(rounds):
+        for level in res:
+            sim.prm = sim.prm._replace(prefetch=level)
+            c0, t0 = sim.counters["collisions"], time.process_time()
+            sim.run(duration=dur)
+            res[level].append((sim.counters["collisions"] - c0) / (time.process_time() - t0))
+    return {k: (statistics.median(v), max(v)) for k, v in res.items()}
+
+
 def fmt_row(cols, widths):
     return "  ".join(str(c).rjust(w) for c, w in zip(cols, widths))
 
@@ -93,6 +114,9 @@ def main():
     ap.add_argument("--cases", nargs="+", metavar="N:ETA",
                     help="only these elastic cases, best of --repeat CPU-time runs")
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--prefetch-levels", nargs="+", metavar="N:ETA",
+                    help="elastic cases: collisions/s at each prefetch level (0 none, 1 event "
+                         "rows and calendar, 2 also cell blocks) and the level chosen")
     args = ap.parse_args()
     load = os.getloadavg()
     print(f"# evmd engine benchmark, {time.strftime('%Y-%m-%d %H:%M')}, "
@@ -100,6 +124,15 @@ def main():
     if args.compile:
         for k, v in compile_times().items():
             print(f"start-up to first run, {k}: {v:.1f} s")
+        return
+    if args.prefetch_levels:
+        for spec in args.prefetch_levels:
+            n, eta = spec.split(":")
+            res = prefetch_levels(int(n), float(eta))
+            chosen = Simulation(case_config(int(n), float(eta), 1.0, 0.0)).prm.prefetch
+            print(f"elastic N = {n} eta = {eta}: " + "  ".join(
+                f"level {k} median {m:.3g} best {b:.3g}" for k, (m, b) in res.items())
+                + f"  (chosen: {chosen})", flush=True)
         return
     if args.cases:
         for spec in args.cases:

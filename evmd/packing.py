@@ -233,7 +233,7 @@ def _growth_world(pos, vel, radii, masses, pinned, large, box, w_min):
     cells = dict(lx=float(box.lx), lz=float(box.lz), periodic_x=bool(box.periodic_x),
                  periodic_z=bool(box.periodic_z), ncx=int(ncx), ncz=int(ncz),
                  wx=float(box.lx / ncx), wz=float(box.lz / ncz), winx=win[0], winz=win[1],
-                 prefetch=bool(L.prefetch_wanted(w)))
+                 prefetch=int(L.prefetch_level(w)))
     return w, cells
 
 

@@ -215,7 +215,7 @@ class Simulation:
             tc_s=float(s_of_t(tc, d.friction)), guard_velocity=float(vg), kick_mode=kick_mode,
             kick_amplitude=float(der.kick_amplitude), kick_mean_interval=float(mean_interval),
             kick_range=float(cfg.driving.kick_range), force_interval=float(der.force_interval),
-            prefetch=False)
+            prefetch=0)
         pf = L.rows(n, L.NF, np.float64)
         pf[:, L.X:L.Z + 1] = state.positions
         pf[:, L.UX:L.UZ + 1] = state.velocities
@@ -244,7 +244,7 @@ class Simulation:
             large_ids=np.flatnonzero(large).astype(np.int64), force=force,
             counters=np.zeros(L.N_COUNTERS, dtype=np.int64), accum=np.zeros(L.N_ACCUMULATORS),
             pairs=np.zeros((L.N_SPECIES, L.N_SPECIES), dtype=np.int64))
-        self.prm = self.prm._replace(prefetch=bool(L.prefetch_wanted(self.w)))
+        self.prm = self.prm._replace(prefetch=int(L.prefetch_level(self.w)))
         engine.start(self.w, self.prm)
 
     # ------------------------------------------------------------------ state access
@@ -452,7 +452,7 @@ class Simulation:
         sim.time = float(ckpt["time"])
         sim.box = Box(**ckpt["box"])
         # prefetching depends on the machine resumed on, not on the run (results are the same)
-        sim.prm = Params(**{**ckpt["params"], "prefetch": False})
+        sim.prm = Params(**{**ckpt["params"], "prefetch": 0})
         arrays = {}
         for name in World._fields:
             a = np.asarray(ckpt["world"][name], dtype=L.WORLD_DTYPES[name])
@@ -463,7 +463,7 @@ class Simulation:
                 arrays[name] = L.rows(len(a), a.size // len(a), a.dtype,
                                       fill=a.reshape(len(a), -1)).reshape(a.shape)
         sim.w = World(**arrays)
-        sim.prm = sim.prm._replace(prefetch=bool(L.prefetch_wanted(sim.w)))
+        sim.prm = sim.prm._replace(prefetch=int(L.prefetch_level(sim.w)))
         sim._operations = []
         sim.wall_seconds = float(ckpt["wall_seconds"])
         sim._warm = False

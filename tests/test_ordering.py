@@ -88,31 +88,33 @@ def test_start_state_files_are_read_in_any_order(tmp_path):
 
 
 def test_prefetch_changes_nothing_but_speed():
-    """Cache prefetches (Params.prefetch, on when the arrays outgrow L2) are hints to the CPU
-    only: a driven run with the intruder (kicks, force kicks, walls, the large particle's
-    window) is bit for bit the same with them forced on and off."""
+    """Cache prefetches (Params.prefetch, layout.prefetch_level) are hints to the CPU only: a
+    driven run with the intruder (kicks, force kicks, the large particle's window) is bit for
+    bit the same at every prefetch level."""
     cfg = {"system": {"n": 400, "packing_fraction": 0.6}, "run": {"seed": 7},
            "dynamics": {"restitution": 0.8, "friction": 0.5},
            "intruder": {"enabled": True, "force": 5.0}}
     sims = []
-    for flag in (False, True):
+    for level in (0, 1, 2):
         sim = evmd.Simulation(cfg)
-        sim.prm = sim.prm._replace(prefetch=flag)
+        sim.prm = sim.prm._replace(prefetch=level)
         sim.run(duration=10.0)
         sims.append(sim)
-    a, b = sims
+    a = sims[0]
     assert a.counters["collisions"] > 2000 and a.counters["force_kicks"] > 0
-    assert a.counters == b.counters
-    assert np.array_equal(a.positions, b.positions)
-    assert np.array_equal(a.velocities, b.velocities)
+    for b in sims[1:]:
+        assert a.counters == b.counters
+        assert np.array_equal(a.positions, b.positions)
+        assert np.array_equal(a.velocities, b.velocities)
 
 
-def test_prefetch_rule_follows_the_l2_size():
-    """On for a World larger than L2, off for a small one; the L2 size is read or defaulted."""
+def test_prefetch_level_follows_the_l2_size():
+    """Level 0 for a World within half the L2, 1 above it, 2 above four times the L2."""
     from evmd.kernels import layout as L
 
-    assert L.cache_bytes(2) >= 64 << 10
-    small = evmd.Simulation({"system": {"n": 100, "packing_fraction": 0.3}})
-    assert not small.prm.prefetch
-    big_world = [np.zeros(L.cache_bytes(2) // 8 + 1)]
-    assert L.prefetch_wanted(big_world)
+    l2 = L.cache_bytes(2)
+    assert l2 >= 64 << 10
+    assert L.prefetch_level([np.zeros(l2 // 16)]) == 0
+    assert L.prefetch_level([np.zeros(l2 // 16 + 1)]) == 1
+    assert L.prefetch_level([np.zeros(4 * l2 // 8 + 1)]) == 2
+    assert evmd.Simulation({"system": {"n": 100, "packing_fraction": 0.3}}).prm.prefetch == 0

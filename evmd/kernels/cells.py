@@ -152,7 +152,7 @@ def scan_block(pf, pi, head, link, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, best, 
     uxi = pf[i, UX]
     uzi = pf[i, UZ]
     ri = pf[i, RADIUS]
-    if prm.prefetch:
+    if prm.prefetch >= 2:
         # start the first disk of every cell loading before the scan walks the lists
         _prefetch_cells(pf, head, link, prm, xlo, xhi, xw, zlo, zhi, zw)
     for kz in range(zlo, zhi + 1):

@@ -88,7 +88,7 @@ def _store_crossing(pf, pe, pi, prm, i, s):
 @kernel
 def predict(pf, pe, pi, cal, head, link, large_ids, prm, i, s):
     """All events of particle i (already streamed to s): walls, cells, large particles."""
-    if prm.prefetch:
+    if prm.prefetch >= 1:
         calendar.prefetch_path(cal, i, 6)  # climbed at the end, by _set_key
     best = INF
     bestj = NO_PARTNER
@@ -223,7 +223,7 @@ def advance(w, prm, rng, s_end, max_events, watch_events, max_event_rate):
     n_watch = 0
     while True:
         i, s = calendar.top(cal)
-        if prm.prefetch:
+        if prm.prefetch >= 1:
             # the event disk's rows are read one after the other: start all four loads now
             prefetch_row(pe, i)
             prefetch_row(pi, i)
@@ -251,7 +251,7 @@ def advance(w, prm, rng, s_end, max_events, watch_events, max_event_rate):
         if s == pe[i, COLL_S]:
             j = pi[i, PARTNER]
             if j >= 0:
-                if prm.prefetch:
+                if prm.prefetch >= 1:
                     prefetch_row(pf, j)
                     prefetch_row(pe, j)
                     prefetch_row(pi, j)
@@ -270,7 +270,7 @@ def advance(w, prm, rng, s_end, max_events, watch_events, max_event_rate):
             b = _kick(pf, pe, pi, head, link, large_ids, counters, accum, prm, i, s, rng)
         else:
             _force_kick(pf, pe, pi, link, force, counters, accum, prm, i, s)
-        if prm.prefetch and a >= 0 and b >= 0:
+        if prm.prefetch >= 2 and a >= 0 and b >= 0:
             prefetch_block(pf, pi, head, link, prm, b)  # scanned after a's prediction
         for k in range(2):
             q = a if k == 0 else b

@@ -50,7 +50,7 @@ GrowthParams = namedtuple(
         "winx", "winz",              # cells a large particle scans either side
         "lam0",                      # radius scale lambda at t = 0 of this epoch
         "rate",                      # d lambda / dt [1/time], > 0
-        "prefetch",                  # bool: cache prefetches (layout.prefetch_wanted)
+        "prefetch",                  # cache prefetches 0/1/2 (layout.prefetch_level)
     ],
 )
 

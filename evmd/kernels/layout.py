@@ -131,7 +131,8 @@ Params = namedtuple(
         "kick_mean_interval",  # mean time between kicks a particle starts [time]
         "kick_range",          # pair kicks: partner gap (r - sigma) below this [R_s]
         "force_interval",      # Delta t between force kicks (Eq. 3) [time]
-        "prefetch",            # bool: issue cache prefetches (prefetch_wanted); no effect on results
+        "prefetch",            # cache prefetches (prefetch_level): 0 none, 1 event rows and
+                               # calendar path, 2 also cell blocks; no effect on results
     ],
 )
 
@@ -159,12 +160,20 @@ def cache_bytes(level=2, default=1 << 20):
     return default
 
 
-def prefetch_wanted(world):
-    """Prefetch when the World's arrays outgrow the L2 cache: the rows of an event's disks
-    then come from L3 one after another, and starting their loads early hides most of that
-    (docs/performance.md: +35-50% at N = 200000). With everything in L2 the extra
-    instructions only cost (-5% at N = 2000)."""
-    return sum(a.nbytes for a in world) > cache_bytes(2)
+def prefetch_level(world):
+    """Which cache prefetches pay on this machine for this World (Params.prefetch).
+
+    Once the arrays outgrow L2, the rows an event needs come from L3 one after another;
+    starting their loads early hides part of that. Measured with `bench_engine.py
+    --prefetch-levels` (levels switched between runs of one simulation; docs/performance.md):
+    the event disk's and partner's rows and the calendar path (level 1) gain 4-13% from
+    N = 5000 (World 1.4 MB, L2 2 MB) to 20000 and lose ~4% at N = 2000; the first disk of every
+    scanned cell as well (level 2) loses 5-10% up to N = 20000 and gains 15-20% at
+    N = 50000 (14 MB) and 200000. Hence level 1 above half the L2 size, level 2 above four
+    times it."""
+    nbytes = sum(a.nbytes for a in world)
+    l2 = cache_bytes(2)
+    return 2 if nbytes > 4 * l2 else (1 if 2 * nbytes > l2 else 0)
 
 # Partner codes for wall collisions and "nothing scheduled".
 NO_PARTNER = -1
