@@ -38,12 +38,13 @@ from evmd import Simulation  # noqa: E402
 SOURCE = Path(__file__).resolve().parent / "c_reference" / "edmd2d.c"
 
 
-def compile_reference(out_dir: Path) -> Path:
+def compile_reference(out_dir: Path, prefetch=False) -> Path:
     cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
     if cc is None:
         sys.exit("no C compiler (cc or gcc) found; set CC")
-    exe = out_dir / "edmd2d"
-    subprocess.run([cc, "-O3", "-march=native", "-o", str(exe), str(SOURCE), "-lm"], check=True)
+    exe = out_dir / ("edmd2d_prefetch" if prefetch else "edmd2d")
+    subprocess.run([cc, "-O3", "-march=native", *(["-DPREFETCH"] if prefetch else []), "-o",
+                    str(exe), str(SOURCE), "-lm"], check=True)
     return exe
 
 
@@ -63,14 +64,17 @@ def main():
                     default=["2000:0.5", "2000:0.7", "20000:0.5", "20000:0.7", "200000:0.7"])
     ap.add_argument("--collisions", type=float, default=3e6, help="timed collisions per run")
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--prefetch", action="store_true",
+                    help="compile the C code with -DPREFETCH (evmd's level-2 prefetches)")
     args = ap.parse_args()
-    print(f"# evmd against C (edmd2d.c), {time.strftime('%Y-%m-%d %H:%M')}, load average "
+    print(f"# evmd against C (edmd2d.c{' -DPREFETCH' if args.prefetch else ''}), "
+          f"{time.strftime('%Y-%m-%d %H:%M')}, load average "
           f"{os.getloadavg()[0]:.2f}; best of {args.repeat}, CPU time, elastic, periodic")
     print(f"{'N':>7} {'eta':>5} {'C coll/s':>10} {'evmd coll/s':>12} {'evmd/C':>7} "
           f"{'C freq':>9} {'evmd freq':>10} {'C drift':>9} {'C min gap':>10}")
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        exe = compile_reference(tmp)
+        exe = compile_reference(tmp, args.prefetch)
         for spec in args.cases:
             n, eta = int(spec.split(":")[0]), float(spec.split(":")[1])
             cfg = case_config(n, eta, 1.0, 0.0)

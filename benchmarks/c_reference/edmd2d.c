@@ -7,7 +7,8 @@
  * and a binary tournament tree of (time, winner) pairs as the calendar; after a crossing only
  * the newly adjacent strip of 3 cells is scanned; the contact root is computed without
  * branches (selects), as in evmd. Hot per-disk data are one 64-byte row, as in evmd's
- * layout 2. No prefetching.
+ * layout 2. Compiled with -DPREFETCH it prefetches what evmd's level 2 does (the event
+ * disk's rows at pop, the partner's rows, the first disk of every scanned cell).
  *
  * Input: a binary file of int64 n, double lx, lz, then n doubles each of x, z, vx, vz,
  * radius, mass (all disks at time 0, inside [0, lx) x [0, lz), no overlaps).
@@ -96,10 +97,27 @@ static inline void unlink_disk(int64_t i) {
 
 static inline int wrapc(int k, int nc) { return k < 0 ? k + nc : (k >= nc ? k - nc : k); }
 
+#ifdef PREFETCH
+#define PF(p) __builtin_prefetch((p), 0, 3)
+#else
+#define PF(p) ((void)0)
+#endif
+
 /* earliest contact of disk di (at time t) with the disks of cells x0..x1 (wrapped) times
  * z0..z1; the root without branches: about half the neighbours recede, at random */
 static inline void scan(int64_t i, const Disk *di, double t, int x0, int x1, int z0, int z1,
-                        double *best, int64_t *bestj) {
+                        double *best_io, int64_t *bestj_io) {
+    /* locals: through the pointers the compiler would reload and store on every neighbour */
+    const double xi = di->x, zi = di->z, vxi = di->vx, vzi = di->vz, ri = di->r;
+    double best = *best_io;
+    int64_t bestj = *bestj_io;
+#ifdef PREFETCH
+    for (int zz = z0; zz <= z1; zz++)
+        for (int xx = x0; xx <= x1; xx++) {
+            int64_t j = head[wrapc(xx, ncx) + ncx * wrapc(zz, ncz)];
+            if (j >= 0) { PF(&D[j]); PF(&K[j]); }
+        }
+#endif
     for (int zz = z0; zz <= z1; zz++) {
         int z = wrapc(zz, ncz);
         for (int xx = x0; xx <= x1; xx++) {
@@ -108,11 +126,11 @@ static inline void scan(int64_t i, const Disk *di, double t, int x0, int x1, int
                 if (j == i) continue;
                 const Disk *dj = &D[j];
                 double s = t - dj->t;
-                double rx = fold(di->x - (dj->x + dj->vx * s), lx, hx);
-                double rz = fold(di->z - (dj->z + dj->vz * s), lz, hz);
-                double ux = di->vx - dj->vx, uz = di->vz - dj->vz;
+                double rx = fold(xi - (dj->x + dj->vx * s), lx, hx);
+                double rz = fold(zi - (dj->z + dj->vz * s), lz, hz);
+                double ux = vxi - dj->vx, uz = vzi - dj->vz;
                 double b = rx * ux + rz * uz;
-                double sig = di->r + dj->r;
+                double sig = ri + dj->r;
                 double cc = rx * rx + rz * rz - sig * sig;
                 double a = ux * ux + uz * uz;
                 double disc = b * b - a * cc;
@@ -121,10 +139,12 @@ static inline void scan(int64_t i, const Disk *di, double t, int x0, int x1, int
                 double dt = cc / q;
                 dt = dt > 0.0 ? dt : 0.0;
                 dt = ((b < 0.0) & (disc > 0.0)) ? dt : INFINITY;
-                if (dt < *best) { *best = dt; *bestj = j; }
+                if (dt < best) { best = dt; bestj = j; }
             }
         }
     }
+    *best_io = best;
+    *bestj_io = bestj;
 }
 
 static inline void store_crossing(int64_t i, double t);
@@ -208,10 +228,12 @@ static void run_until_collisions(int64_t target) {
     while (n_coll < target) {
         int64_t i = (int64_t)T[1].w;
         double t = T[1].t;
+        PF(&E[i]); PF(&D[i]); PF(&K[i]);
         now_now = t;
         n_events++;
         if (t == E[i].coll) {
             int64_t j = E[i].partner;
+            PF(&D[j]); PF(&E[j]);
             if (K[j].count != E[i].pcount) {
                 n_stale++;
                 stream(i, t);

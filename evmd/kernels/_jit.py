@@ -17,6 +17,7 @@ with numba's key, editing cells.py left engine.predict running the old code from
 
 import hashlib
 import os
+import warnings
 from pathlib import Path
 
 import numba as nb
@@ -45,33 +46,36 @@ class _KernelsStamp:
         return ("evmd-kernels", _STAMP)
 
 
-def _locator_classes():
-    # numba's own locators, in numba's order, with the package-wide stamp; a numba without
-    # these (private) names gets None and the default cache.
+def _cache_class():
+    """A numba FunctionCache whose locators (numba's own, in numba's order) carry the
+    package-wide stamp; None if this numba's (private) cache classes are not as expected."""
     try:
-        bases = list(caching.CacheImpl._locator_classes)
-        return [type("Kernels" + b.__name__, (_KernelsStamp, b), {"__module__": __name__})
-                for b in bases]
-    except AttributeError:
+        impl_base = getattr(caching, "CacheImpl", None) or caching._CacheImpl  # numba < 0.61
+        locators = [type("Kernels" + b.__name__, (_KernelsStamp, b), {"__module__": __name__})
+                    for b in impl_base._locator_classes]
+
+        class _Impl(caching.CompileResultCacheImpl):
+            _locator_classes = locators
+
+        class _Cache(caching.FunctionCache):
+            _impl_class = _Impl
+
+        return _Cache
+    except (AttributeError, TypeError):
+        warnings.warn("evmd: this numba's cache classes are not as expected; kernels are "
+                      "cached per file, so after editing evmd/kernels/ delete its __pycache__")
         return None
 
 
-_LOCATORS = _locator_classes()
+_CACHE = _cache_class()
 
 
 def _enable_cache(dispatcher):
     """Give ``dispatcher`` a numba function cache keyed on all kernel sources."""
-    if _LOCATORS is None:
+    if _CACHE is None:
         dispatcher.enable_caching()
-        return
-
-    class _Impl(caching.CompileResultCacheImpl):
-        _locator_classes = _LOCATORS
-
-    class _Cache(caching.FunctionCache):
-        _impl_class = _Impl
-
-    dispatcher._cache = _Cache(dispatcher.py_func)
+    else:
+        dispatcher._cache = _CACHE(dispatcher.py_func)
 
 
 def _nrt_off_supported():
@@ -111,9 +115,13 @@ def kernel(fn=None, *, inline=False):
 
 
 # --- a hardware hint the kernels use (numba has no prefetch of its own)
+from llvmlite import binding as _llvm  # noqa: E402
 from llvmlite import ir  # noqa: E402
 from numba.core import cgutils, types  # noqa: E402
 from numba.extending import intrinsic  # noqa: E402
+
+# the intrinsic's name carries its pointer type: opaque "ptr" since LLVM 15, "i8*" before
+_PREFETCH = "llvm.prefetch.p0" if _llvm.llvm_version_info[0] >= 15 else "llvm.prefetch.p0i8"
 
 
 @intrinsic
@@ -134,7 +142,7 @@ def prefetch_row(typingctx, arr, row):
         i32 = ir.IntType(32)
         fn = cgutils.get_or_insert_function(
             builder.module, ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32]),
-            "llvm.prefetch.p0")
+            _PREFETCH)
         builder.call(fn, [builder.bitcast(ptr, i8p), i32(0), i32(3), i32(1)])
         return context.get_dummy_value()
 
