@@ -167,10 +167,10 @@ def prefetch_level(world):
     starting their loads early hides part of that. Measured with `bench_engine.py
     --prefetch-levels` (levels switched between runs of one simulation; docs/performance.md):
     the event disk's and partner's rows and the calendar path (level 1) gain 4-13% from
-    N = 5000 (World 1.4 MB, L2 2 MB) to 20000 and lose ~4% at N = 2000; the first disk of every
-    scanned cell as well (level 2) loses 5-10% up to N = 20000 and gains 15-20% at
-    N = 50000 (14 MB) and 200000. Hence level 1 above half the L2 size, level 2 above four
-    times it."""
+    N = 5000 (World 1.4 MB, L2 2 MB) to 20000 (at N = 2000: -4% and +13% in two runs, noise);
+    the first disk of every scanned cell as well (level 2) loses 5-10% up to N = 20000 and
+    gains 3-17% over level 1 (20-30% over none) at N = 50000 (14 MB) and 200000. Hence level 1
+    above half the L2 size, level 2 above four times it."""
     nbytes = sum(a.nbytes for a in world)
     l2 = cache_bytes(2)
     return 2 if nbytes > 4 * l2 else (1 if 2 * nbytes > l2 else 0)
