@@ -118,3 +118,17 @@ def test_prefetch_level_follows_the_l2_size():
     assert L.prefetch_level([np.zeros(l2 // 16 + 1)]) == 1
     assert L.prefetch_level([np.zeros(4 * l2 // 8 + 1)]) == 2
     assert evmd.Simulation({"system": {"n": 100, "packing_fraction": 0.3}}).prm.prefetch == 0
+
+
+def test_prefetch_leaves_the_compression_unchanged(monkeypatch):
+    """The LS growth loop prefetches like the engine; the compressed state is bit for bit
+    the same with the prefetches off and at level 2."""
+    import evmd.packing as P
+
+    cfg = Config.from_dict({"system": {"n": 400, "packing_fraction": 0.78}, "run": {"seed": 2}})
+    states = []
+    for level in (0, 2):
+        monkeypatch.setattr(P.L, "prefetch_level", lambda world, level=level: level)
+        states.append(start_state(cfg, np.random.default_rng(4)))
+    assert np.array_equal(states[0].positions, states[1].positions)
+    assert np.array_equal(states[0].velocities, states[1].velocities)

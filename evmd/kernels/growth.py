@@ -37,7 +37,7 @@ from .layout import (
     CROSS_S, INV_MASS, MASS, NO_PARTNER, PARTNER, PCOUNT, RADIUS, SCLOCK, ST_BUDGET,
     ST_DONE, ST_NAN, UX, UZ, WALL_XHI, WALL_XLO, WALL_ZHI, WALL_ZLO, X, Z,
 )
-from ._jit import kernel
+from ._jit import kernel, prefetch_row
 
 INF = np.inf
 
@@ -268,6 +268,11 @@ def advance(w, gp, t_end, max_events, kinetic_max):
     n_done = 0
     while True:
         i, t = calendar.top(cal)
+        if gp.prefetch >= 1:  # as in engine.advance
+            prefetch_row(pe, i)
+            prefetch_row(pi, i)
+            prefetch_row(pf, i)
+            prefetch_row(link, i)
         if not (t < t_end):
             if math.isnan(t):
                 return ST_NAN, t, n_done
@@ -283,6 +288,9 @@ def advance(w, gp, t_end, max_events, kinetic_max):
         if t == pe[i, COLL_S]:
             j = pi[i, PARTNER]
             if j >= 0:
+                if gp.prefetch >= 1:
+                    prefetch_row(pf, j)
+                    prefetch_row(pi, j)
                 if link[j, COUNT] != pi[i, PCOUNT]:
                     counters[C_STALE] += 1
                     stream(pf, i, t)
