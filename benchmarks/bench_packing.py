@@ -4,6 +4,8 @@
     python benchmarks/bench_packing.py --only compress --rates 0.02,0.005,0.002
     python benchmarks/bench_packing.py --jamming       # jamming point vs growth rate
     python benchmarks/bench_packing.py --psi6          # bond-orientational order table
+    python benchmarks/bench_packing.py --prefetch-ab 50000  # start state to eta 0.8 with
+                                                       # prefetching off / automatic, alternating
 
 Table 1 (compression): wall time of evmd.packing.compress (random placement + growth loop,
 compilation excluded by a warm-up), events, collisions, events/s, the LS reduced pressure at
@@ -157,6 +159,26 @@ def engine_table(seed, duration):
               f"{e / w / 1e6:>6.2f}", flush=True)
 
 
+def prefetch_ab(n, seed, rounds=2):
+    """CPU time of the dense start state (compression to eta = 0.8 and equilibration) with the
+    kernels' prefetching off and at its automatic level, alternately in one process."""
+    import evmd.kernels.layout as L
+    from evmd.packing import start_state
+
+    cfg = Config.from_dict({"system": {"n": n, "packing_fraction": 0.8}, "run": {"seed": seed}})
+    auto = L.prefetch_level
+    try:
+        for _ in range(rounds):
+            for label, rule in (("off", lambda world: 0), ("automatic", auto)):
+                L.prefetch_level = rule
+                t0 = time.process_time()
+                start_state(cfg, np.random.default_rng(seed))
+                print(f"N = {n}, eta 0.8 start state, prefetching {label}: "
+                      f"{time.process_time() - t0:.1f} s CPU", flush=True)
+    finally:
+        L.prefetch_level = auto
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", choices=("compress", "engine"), default=None)
@@ -165,8 +187,13 @@ def main():
     ap.add_argument("--engine-duration", type=float, default=2.0)
     ap.add_argument("--jamming", action="store_true", help="only the jamming-point table")
     ap.add_argument("--psi6", action="store_true", help="only the psi_6 table")
+    ap.add_argument("--prefetch-ab", type=int, metavar="N",
+                    help="only: start state of N disks with prefetching off / automatic")
     a = ap.parse_args()
     warm_up()
+    if a.prefetch_ab:
+        prefetch_ab(a.prefetch_ab, a.seed)
+        return
     if a.jamming:
         jamming_table(a.seed)
         return
