@@ -134,6 +134,16 @@ def _prefetch_cells(pf, head, link, prm, xlo, xhi, xw, zlo, zhi, zw):
 
 
 @kernel(inline=True)
+def prefetch_disk(pf, pe, pi, link, i):
+    """Start loading all four rows of disk i: an event handler reads them one after the
+    other (pe to see the event, pi for the partner, then link and pf)."""
+    prefetch_row(pe, i)
+    prefetch_row(pi, i)
+    prefetch_row(pf, i)
+    prefetch_row(link, i)
+
+
+@kernel(inline=True)
 def prefetch_block(pf, pi, head, link, prm, i):
     """Start loading the first disk of every cell of i's block (block_of), so that a scan of
     it later finds them in cache."""

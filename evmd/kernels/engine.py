@@ -22,7 +22,8 @@ from . import calendar
 from .boundaries import minimum_image, reflect
 from .cells import build as build_cells
 from .cells import (
-    crossing_ds, move_to_neighbour, prefetch_block, scan_block, scan_neighbours, strip_of,
+    crossing_ds, move_to_neighbour, prefetch_block, prefetch_disk, scan_block, scan_neighbours,
+    strip_of,
 )
 from .driving import apply_impulse, choose_partner
 from .dynamics import decay, event_s, pair_contact_ds, s_of_t, stream, t_of_s, wall_contact_ds
@@ -224,11 +225,7 @@ def advance(w, prm, rng, s_end, max_events, watch_events, max_event_rate):
     while True:
         i, s = calendar.top(cal)
         if prm.prefetch >= 1:
-            # the event disk's rows are read one after the other: start all four loads now
-            prefetch_row(pe, i)
-            prefetch_row(pi, i)
-            prefetch_row(pf, i)
-            prefetch_row(link, i)
+            prefetch_disk(pf, pe, pi, link, i)
         if not (s < s_end):
             if math.isnan(s):
                 return ST_NAN, s, n_done

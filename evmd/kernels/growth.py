@@ -30,7 +30,9 @@ import numpy as np
 from . import calendar
 from .boundaries import minimum_image
 from .cells import build as build_cells
-from .cells import crossing_ds, move_to_neighbour, scan_block, scan_neighbours, strip_of
+from .cells import (
+    crossing_ds, move_to_neighbour, prefetch_disk, scan_block, scan_neighbours, strip_of,
+)
 from .dynamics import position_at, stream
 from .layout import (
     C_COLLISIONS, C_CROSSINGS, C_EVENTS, C_STALE, C_WALL, CELL, COLL_S, COUNT, CROSS_DIR,
@@ -269,10 +271,7 @@ def advance(w, gp, t_end, max_events, kinetic_max):
     while True:
         i, t = calendar.top(cal)
         if gp.prefetch >= 1:  # as in engine.advance
-            prefetch_row(pe, i)
-            prefetch_row(pi, i)
-            prefetch_row(pf, i)
-            prefetch_row(link, i)
+            prefetch_disk(pf, pe, pi, link, i)
         if not (t < t_end):
             if math.isnan(t):
                 return ST_NAN, t, n_done
