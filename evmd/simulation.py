@@ -249,38 +249,70 @@ class Simulation:
         engine.start(self.w, self.prm)
 
     # ------------------------------------------------------------------ state access
+    # Read-only views into the engine's arrays: writing into them would leave every scheduled
+    # event predicted from the old values (a silently wrong run); set ``state`` instead.
     @property
     def positions(self) -> np.ndarray:
-        """View of the positions [R_s] (valid between runs, when all clocks agree)."""
-        return self.w.pf[:, L.X:L.Z + 1]
+        """Read-only view of the positions [R_s] (valid between runs, when all clocks agree)."""
+        return _read_only(self.w.pf[:, L.X:L.Z + 1])
 
     @property
     def velocities(self) -> np.ndarray:
-        """View of the velocities [R_s/time] (valid between runs)."""
-        return self.w.pf[:, L.UX:L.UZ + 1]
+        """Read-only view of the velocities [R_s/time] (valid between runs)."""
+        return _read_only(self.w.pf[:, L.UX:L.UZ + 1])
 
     @property
     def radii(self) -> np.ndarray:
-        return self.w.pf[:, L.RADIUS]
+        """Read-only view of the radii [R_s]."""
+        return _read_only(self.w.pf[:, L.RADIUS])
 
     @property
     def masses(self) -> np.ndarray:
-        return self.w.pf[:, L.MASS]
+        """Read-only view of the masses [m_s]."""
+        return _read_only(self.w.pf[:, L.MASS])
 
     @property
     def species(self) -> np.ndarray:
-        return self.w.pi[:, L.SPECIES]
+        """Read-only view of the species (0 small, 1 big, 2 intruder)."""
+        return _read_only(self.w.pi[:, L.SPECIES])
 
     @property
     def image(self) -> np.ndarray:
-        return self.w.pi[:, L.IMAGE_X:L.IMAGE_Z + 1]
+        """Read-only view of the periodic image counters (unwrapped = x + image * L)."""
+        return _read_only(self.w.pi[:, L.IMAGE_X:L.IMAGE_Z + 1])
 
     @property
     def state(self) -> State:
-        """Copy of the current (synchronised) state."""
+        """Copy of the current (synchronised) state. Assign a modified copy to change
+        positions, velocities or images between runs (or from an operation):
+        ``st = sim.state; st.velocities += (0.8, -0.3); sim.state = st``."""
         return State(self.positions.copy(), self.velocities.copy(), self.radii.copy(),
                      self.masses.copy(), self.species.copy(), self.box, self.image.copy(),
                      self.time)
+
+    @state.setter
+    def state(self, new: State):
+        """Take positions, velocities and images from ``new`` and predict every event again.
+        The particles themselves (number, radii, masses, species) and the box must be the
+        same; ``new`` is checked like a start state (overlaps, outside the box, non-finite)."""
+        if np.any(self.w.pf[:, L.SCLOCK] != 0.0):
+            raise RuntimeError("state can only be set between runs or from an operation")
+        if new.n != self.n:
+            raise ValueError(f"state has n = {new.n} particles, this simulation {self.n}; "
+                             f"make a new Simulation(config, state=...) instead")
+        for name in ("radii", "masses", "species"):
+            if not np.array_equal(getattr(new, name), getattr(self, name)):
+                raise ValueError(f"state.{name} differ from this simulation's; only positions, "
+                                 f"velocities and images can be set (make a new "
+                                 f"Simulation(config, state=...) for other changes)")
+        if (new.box.lx, new.box.lz, new.box.boundary) != (self.box.lx, self.box.lz,
+                                                           self.box.boundary):
+            raise ValueError(f"state.box = {new.box} differs from this simulation's {self.box}")
+        validate_state(new)
+        self.w.pf[:, L.X:L.Z + 1] = new.positions
+        self.w.pf[:, L.UX:L.UZ + 1] = new.velocities
+        self.w.pi[:, L.IMAGE_X:L.IMAGE_Z + 1] = new.image
+        engine.start(self.w, self.prm)
 
     @property
     def n(self) -> int:
@@ -486,6 +518,11 @@ class Simulation:
 
 
 _SP = ("small", "big", "intruder")
+
+
+def _read_only(view: np.ndarray) -> np.ndarray:
+    view.flags.writeable = False
+    return view
 
 
 def _t_of_s(s, gamma):

@@ -33,9 +33,9 @@ def test_friction_decay_exact_with_collisions():
     and P(t) = P0 exp(-gamma t) exactly; checked to 1e-10 relative with a drifting start."""
     gamma = 0.2
     sim = Simulation(elastic_config(1000, 0.6, friction=gamma, seed=3))
-    sim.velocities[:] += np.array([0.8, -0.3])  # give the system a total momentum
-    from evmd.kernels import engine
-    engine.start(sim.w, sim.prm)  # velocities changed: predict again
+    st = sim.state
+    st.velocities += np.array([0.8, -0.3])  # give the system a total momentum
+    sim.state = st  # events predicted again from the new velocities
     rec = sim.add_operation(ObservableRecorder(0.25))
     sim.run(until=10.0)
     a = rec.arrays()

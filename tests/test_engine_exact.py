@@ -264,3 +264,41 @@ def test_small_periodic_box_has_no_missed_collisions():
 def test_unreachable_packing_fraction_is_an_error():
     with pytest.raises(ConfigError, match="packing_fraction"):
         Simulation({"system": {"n": 100, "packing_fraction": 0.88}})
+
+
+def test_state_views_are_read_only_and_state_can_be_set():
+    """Writing into sim.velocities would leave every event predicted from the old velocities,
+    so the views refuse writes; assigning sim.state predicts everything again. Reference: a
+    fresh Simulation started from the same modified state, which must follow the identical
+    trajectory (elastic, undriven: nothing else differs), bit for bit."""
+    cfg = {"system": {"n": 400, "packing_fraction": 0.5}, "run": {"seed": 8}}
+    sim = Simulation(cfg)
+    sim.run(duration=2.0)
+    for name in ("positions", "velocities", "radii", "masses", "species", "image"):
+        with pytest.raises(ValueError, match="read-only"):
+            getattr(sim, name)[0] = 1
+    st = sim.state
+    st.velocities[:] = st.velocities[::-1] + np.array([0.3, -0.1])
+    sim.state = st
+    fresh = Simulation(cfg, state=st)
+    c0 = sim.counters["collisions"]
+    sim.run(duration=3.0)
+    fresh.run(duration=3.0)
+    assert sim.time == fresh.time
+    assert sim.counters["collisions"] - c0 == fresh.counters["collisions"] > 1000
+    assert np.array_equal(sim.positions, fresh.positions)
+    assert np.array_equal(sim.velocities, fresh.velocities)
+
+
+def test_setting_a_different_system_is_refused():
+    sim = Simulation({"system": {"n": 100, "packing_fraction": 0.3}, "run": {"seed": 1}})
+    st = sim.state
+    st.radii[0] *= 1.1
+    with pytest.raises(ValueError, match="state.radii differ"):
+        sim.state = st
+    st = sim.state
+    st.positions[1] = st.positions[0]
+    with pytest.raises(ConfigError, match="overlap"):
+        sim.state = st
+    with pytest.raises(ValueError, match="n = 99 particles"):
+        sim.state = sim.state.reordered(np.arange(99))
