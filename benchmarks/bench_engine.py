@@ -11,6 +11,8 @@
                                                  # Morton numbering against random labels
     python benchmarks/bench_engine.py --hint-accuracy 4000:0.7 20000:0.7 200000:0.7
                                                  # how often the next-event hint is right
+    python benchmarks/bench_engine.py --aged-labels 20000:0.7:400 200000:0.5:200
+                                                 # what renumbering a long run would gain
 
 Each case: build the state, run a warm-up, then time ``--events`` events inside the kernel
 (Simulation.wall_seconds: time spent in the event loop, compilation and Python excluded).
@@ -108,7 +110,11 @@ def random_labels(n, eta, repeat=3):
     """Best collisions/s (CPU time) of one relaxed state under both numberings (_numberings),
     runs alternated: what renumbering during a run would be worth."""
     sims, rate = _numberings(n, eta, 2e6)
-    dur = 3e6 / rate
+    return _best_alternated(sims, 3e6 / rate, repeat)
+
+
+def _best_alternated(sims, dur, repeat):
+    """Best collisions/s (CPU time) of each simulation, runs of ``dur`` alternated."""
     best = dict.fromkeys(sims, 0.0)
     for _ in range(repeat):
         for k, sim in sims.items():
@@ -116,6 +122,25 @@ def random_labels(n, eta, repeat=3):
             sim.run(duration=dur)
             best[k] = max(best[k], (sim.counters["collisions"] - c0) / (time.process_time() - t0))
     return best
+
+
+def aged_labels(n, eta, age, repeat=3):
+    """What renumbering during a run would gain: one elastic state aged for ``age`` [time]
+    from the generated (Morton) numbering, then run with its aged numbering, renumbered
+    along the Morton curve (evmd.state.spatially_ordered) and with random labels; best
+    collisions/s of each, alternated."""
+    import numpy as np
+
+    from evmd.state import spatially_ordered
+
+    cfg = case_config(n, eta, 1.0, 0.0)
+    base = Simulation(cfg)
+    base.run(duration=age)
+    st = base.state
+    sims = {"aged": Simulation(cfg, state=st),
+            "renumbered": Simulation(cfg, state=spatially_ordered(st)),
+            "random": Simulation(cfg, state=st.reordered(np.random.default_rng(0).permutation(n)))}
+    return _best_alternated(sims, 3e6 / base.derived.expected_event_rate, repeat)
 
 
 def hint_accuracy(n, eta, events=100_000):
@@ -189,6 +214,9 @@ def main():
     ap.add_argument("--random-labels", nargs="+", metavar="N:ETA",
                     help="elastic cases: collisions/s with the Morton numbering and with "
                          "random labels, alternated (best of --repeat)")
+    ap.add_argument("--aged-labels", nargs="+", metavar="N:ETA:AGE",
+                    help="elastic cases aged for AGE [time]: collisions/s with the aged "
+                         "numbering, renumbered, and random labels (best of --repeat)")
     ap.add_argument("--hint-accuracy", nargs="+", metavar="N:ETA",
                     help="elastic cases: how often the next-event prefetch names the next event")
     args = ap.parse_args()
@@ -221,6 +249,15 @@ def main():
                   f"{best['random']:.3g} collisions/s, random / Morton "
                   f"{best['random'] / best['Morton']:.2f} (best of {args.repeat}, CPU time)",
                   flush=True)
+        return
+    if args.aged_labels:
+        for spec in args.aged_labels:
+            n, eta, age = spec.split(":")
+            best = aged_labels(int(n), float(eta), float(age), args.repeat)
+            print(f"elastic N = {n} eta = {eta} aged {age}: " + ", ".join(
+                f"{k} {v:.3g}" for k, v in best.items())
+                + f" collisions/s; renumbered / aged {best['renumbered'] / best['aged']:.2f} "
+                  f"(best of {args.repeat}, CPU time)", flush=True)
         return
     if args.cases:
         for n, eta in _specs(args.cases):
