@@ -302,3 +302,30 @@ def test_setting_a_different_system_is_refused():
         sim.state = st
     with pytest.raises(ValueError, match="n = 99 particles"):
         sim.state = sim.state.reordered(np.arange(99))
+
+
+def test_time_reversal_through_a_state_set_by_an_operation():
+    """Hard-disk dynamics (eps = 1, gamma = 0) is time reversible: an operation that reverses
+    every velocity at t = 2 (through sim.state) brings the system back to its start at t = 4,
+    up to round-off amplified by the chaos of ~10 collisions per disk (hence 1e-7 [R_s]: far
+    above the 8e-13 seen, far below the O(1) a wrong restart gives)."""
+    cfg = {"system": {"n": 400, "packing_fraction": 0.5}, "run": {"seed": 5}}
+    sim = Simulation(cfg)
+    start = sim.state
+
+    class Reverse:
+        interval = 2.0
+
+        def __call__(self, s):
+            if s.time == 2.0:
+                st = s.state
+                st.velocities *= -1.0
+                s.state = st
+
+    sim.add_operation(Reverse())
+    sim.run(until=4.0)
+    assert sim.counters["collisions"] > 1000
+    L = np.array([sim.box.lx, sim.box.lz])
+    np.testing.assert_allclose(sim.positions + sim.image * L,
+                               start.positions + start.image * L, rtol=0, atol=1e-7)
+    np.testing.assert_allclose(sim.velocities, -start.velocities, rtol=0, atol=1e-7)
