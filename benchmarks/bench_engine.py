@@ -13,6 +13,8 @@
                                                  # how often the next-event hint is right
     python benchmarks/bench_engine.py --aged-labels 20000:0.7:400 200000:0.5:200
                                                  # what renumbering a long run would gain
+    python benchmarks/bench_engine.py --calendar 2000 20000 200000
+                                                 # the event calendar's own cost
 
 Each case: build the state, run a warm-up, then time ``--events`` events inside the kernel
 (Simulation.wall_seconds: time spent in the event loop, compilation and Python excluded).
@@ -143,6 +145,43 @@ def aged_labels(n, eta, age, repeat=3):
     return _best_alternated(sims, 3e6 / base.derived.expected_event_rate, repeat)
 
 
+def calendar_cost(n, events=2_000_000, repeat=3):
+    """ns per event of the calendar alone, in the engine's pattern: pop the earliest event,
+    give its disk a new key (exponential delay of mean 1/N of the keys' spread) and, 7 times
+    in 10, also a nearby label (the partner). Delays drawn beforehand, so only the tournament
+    tree is timed (calendar.top / calendar.update, the kernels the engine calls)."""
+    import numba as nb
+    import numpy as np
+
+    from evmd.kernels import calendar
+
+    @nb.njit
+    def pattern(cal, n, delay, partner):
+        acc = 0.0
+        for k in range(delay.shape[0]):
+            i, t = calendar.top(cal)
+            calendar.update(cal, i, t + delay[k, 0])
+            if partner[k] >= 0:
+                calendar.update(cal, (i + partner[k]) % n, t + delay[k, 1])
+            acc += t
+        return acc
+
+    rng = np.random.default_rng(0)
+    cal = calendar.new(n)
+    for i in range(n):
+        calendar.set_leaf(cal, i, rng.exponential(1.0))
+    calendar.build(cal, n)
+    delay = rng.exponential(1.0, (events, 2))
+    partner = np.where(rng.random(events) < 0.7, rng.integers(1, 9, events), -1)
+    pattern(cal, n, delay[:1000], partner[:1000])
+    best = np.inf
+    for _ in range(repeat):
+        t0 = time.process_time()
+        pattern(cal, n, delay, partner)
+        best = min(best, time.process_time() - t0)
+    return best / events * 1e9
+
+
 def hint_accuracy(n, eta, events=100_000):
     """Share of events whose successor is the disk the next-event prefetch named
     (calendar.runner_up as cells.prefetch_next_disk calls it), with the walk as the engine
@@ -217,6 +256,8 @@ def main():
     ap.add_argument("--aged-labels", nargs="+", metavar="N:ETA:AGE",
                     help="elastic cases aged for AGE [time]: collisions/s with the aged "
                          "numbering, renumbered, and random labels (best of --repeat)")
+    ap.add_argument("--calendar", nargs="+", type=int, metavar="N",
+                    help="ns per event of the tournament tree alone (pop and 1.7 key updates)")
     ap.add_argument("--hint-accuracy", nargs="+", metavar="N:ETA",
                     help="elastic cases: how often the next-event prefetch names the next event")
     args = ap.parse_args()
@@ -249,6 +290,11 @@ def main():
                   f"{best['random']:.3g} collisions/s, random / Morton "
                   f"{best['random'] / best['Morton']:.2f} (best of {args.repeat}, CPU time)",
                   flush=True)
+        return
+    if args.calendar:
+        for n in args.calendar:
+            print(f"calendar N = {n}: {calendar_cost(n):.0f} ns per event (pop + 1.7 updates, "
+                  f"best of 3, CPU time)", flush=True)
         return
     if args.aged_labels:
         for spec in args.aged_labels:
