@@ -294,21 +294,30 @@ class Simulation:
     def state(self, new: State):
         """Take positions, velocities and images from ``new`` and predict every event again.
         The particles themselves (number, radii, masses, species) and the box must be the
-        same; ``new`` is checked like a start state (overlaps, outside the box, non-finite)."""
+        same; ``new`` is checked like a start state (overlaps, outside the box, non-finite).
+        Everything else carries on: the time (``new.time`` is not used), the kick and force
+        kick schedules, the random stream and the collapse guard's memory of recent
+        collisions."""
         if np.any(self.w.pf[:, L.SCLOCK] != 0.0):
-            raise RuntimeError("state can only be set between runs or from an operation")
+            raise RuntimeError("state can only be set between runs or from an operation (not, "
+                               "e.g., from a progress callback: the particles' clocks differ)")
         if new.n != self.n:
             raise ValueError(f"state has n = {new.n} particles, this simulation {self.n}; "
                              f"make a new Simulation(config, state=...) instead")
         for name in ("radii", "masses", "species"):
-            if not np.array_equal(getattr(new, name), getattr(self, name)):
-                raise ValueError(f"state.{name} differ from this simulation's; only positions, "
-                                 f"velocities and images can be set (make a new "
-                                 f"Simulation(config, state=...) for other changes)")
-        if (new.box.lx, new.box.lz, new.box.boundary) != (self.box.lx, self.box.lz,
-                                                           self.box.boundary):
-            raise ValueError(f"state.box = {new.box} differs from this simulation's {self.box}")
-        validate_state(new)
+            mine, theirs = getattr(self, name), getattr(new, name)
+            if not np.array_equal(theirs, mine):
+                k = int(np.flatnonzero(theirs != mine)[0])
+                raise ValueError(f"state.{name}[{k}] = {theirs[k]} differs from this "
+                                 f"simulation's {mine[k]}; only positions, velocities and "
+                                 f"images can be set (make a new Simulation(config, state=...) "
+                                 f"for other changes)")
+        box = self.box
+        if (new.box.lx, new.box.lz, new.box.boundary) != (box.lx, box.lz, box.boundary):
+            raise ValueError(f"state.box = {float(new.box.lx):.12g} x {float(new.box.lz):.12g} "
+                             f"({new.box.boundary}) differs from this simulation's "
+                             f"{float(box.lx):.12g} x {float(box.lz):.12g} ({box.boundary})")
+        validate_state(new, what="state")
         self.w.pf[:, L.X:L.Z + 1] = new.positions
         self.w.pf[:, L.UX:L.UZ + 1] = new.velocities
         self.w.pi[:, L.IMAGE_X:L.IMAGE_Z + 1] = new.image
@@ -540,9 +549,9 @@ def seed_sequence(seed) -> np.random.SeedSequence:
     return np.random.SeedSequence(int(seed))
 
 
-def validate_state(state: State):
+def validate_state(state: State, what: str = "start state"):
     """Refuse a start state with overlaps, particles outside the box or non-finite values;
-    the message names the offending particles."""
+    the message (beginning with ``what``) names the offending particles."""
     from scipy.spatial import cKDTree
 
     box = state.box
@@ -551,9 +560,9 @@ def validate_state(state: State):
         bad = ~np.isfinite(arr)
         if bad.any():
             i = int(np.argwhere(bad)[0][0])
-            raise ConfigError(f"start state: particle {i} has non-finite {name} {arr[i]}")
+            raise ConfigError(f"{what}: particle {i} has non-finite {name} {arr[i]}")
     if np.any(state.radii <= 0) or np.any(state.masses <= 0):
-        raise ConfigError("start state: radii and masses must be > 0")
+        raise ConfigError(f"{what}: radii and masses must be > 0")
     for axis, length, periodic in ((0, box.lx, box.periodic_x), (1, box.lz, box.periodic_z)):
         x = state.positions[:, axis]
         if periodic:
@@ -563,7 +572,7 @@ def validate_state(state: State):
         if out.any():
             i = int(np.flatnonzero(out)[0])
             raise ConfigError(
-                f"start state: particle {i} at {'xz'[axis]} = {x[i]:.12g} is outside the box "
+                f"{what}: particle {i} at {'xz'[axis]} = {x[i]:.12g} is outside the box "
                 f"[0, {length:.12g}]" + ("" if periodic else f" (radius {state.radii[i]:.6g}, walls)"))
     boxsize = None
     pos = state.positions.copy()
@@ -585,5 +594,5 @@ def validate_state(state: State):
             k = int(np.argmax(np.where(over, sig - r, -np.inf)))
             i, j = pairs[k]
             raise ConfigError(
-                f"start state: particles {i} and {j} overlap: distance {r[k]:.12g} < "
+                f"{what}: particles {i} and {j} overlap: distance {r[k]:.12g} < "
                 f"sigma {sig[k]:.12g}")

@@ -279,7 +279,13 @@ def test_state_views_are_read_only_and_state_can_be_set():
             getattr(sim, name)[0] = 1
     st = sim.state
     st.velocities[:] = st.velocities[::-1] + np.array([0.3, -0.1])
+    # positions and images too: a periodic translation by (0.6, 0.3) L, rewrapped
+    L = np.array([st.box.lx, st.box.lz])
+    shifted = st.positions + np.array([0.6, 0.3]) * L
+    st.image = st.image + np.floor(shifted / L).astype(np.int64)
+    st.positions = shifted - np.floor(shifted / L) * L
     sim.state = st
+    assert np.array_equal(sim.positions, st.positions) and np.array_equal(sim.image, st.image)
     fresh = Simulation(cfg, state=st)
     c0 = sim.counters["collisions"]
     sim.run(duration=3.0)
@@ -290,11 +296,63 @@ def test_state_views_are_read_only_and_state_can_be_set():
     assert np.array_equal(sim.velocities, fresh.velocities)
 
 
+def test_state_set_from_an_operation_with_friction_is_a_clean_restart():
+    """gamma > 0, velocities changed by an operation at t = 1.4 (an epoch start, where the
+    stored scaled velocities are the true ones): the run continues bit for bit as a fresh
+    Simulation started from that state with the same operation intervals."""
+    cfg = {"system": {"n": 600, "packing_fraction": 0.5},
+           "dynamics": {"restitution": 1.0, "friction": 0.2}, "driving": {"kind": "none"},
+           "run": {"seed": 3}}
+    captured = []
+
+    class Modify:
+        interval = 0.7
+
+        def __call__(self, s):
+            if abs(s.time - 1.4) < 1e-12:
+                st = s.state
+                st.velocities = 1.3 * st.velocities + np.array([0.2, -0.1])
+                s.state = st
+                captured.append(s.state)
+
+    sim = Simulation(cfg)
+    sim.add_operation(Modify())
+    sim.run(until=4.2)
+    class Tick:  # the same stops (epoch starts), no change
+        interval = 0.7
+
+        def __call__(self, s):
+            pass
+
+    fresh = Simulation(cfg, state=captured[0])
+    fresh.add_operation(Tick())
+    c0 = fresh.counters["collisions"]
+    fresh.run(until=4.2)
+    assert fresh.counters["collisions"] - c0 > 1000
+    assert np.array_equal(sim.positions, fresh.positions)
+    assert np.array_equal(sim.velocities, fresh.velocities)
+
+
+def test_state_cannot_be_set_inside_an_epoch():
+    """From a progress callback the particles' clocks differ: refused."""
+    sim = Simulation({"system": {"n": 400, "packing_fraction": 0.5}, "run": {"seed": 1}})
+    errors = []
+
+    def progress(s, n_done):
+        try:
+            s.state = s.state
+        except RuntimeError as e:
+            errors.append(str(e))
+
+    sim.run(duration=5.0, progress=progress, events_per_call=1000)
+    assert errors and "progress callback" in errors[0]
+
+
 def test_setting_a_different_system_is_refused():
     sim = Simulation({"system": {"n": 100, "packing_fraction": 0.3}, "run": {"seed": 1}})
     st = sim.state
     st.radii[0] *= 1.1
-    with pytest.raises(ValueError, match="state.radii differ"):
+    with pytest.raises(ValueError, match=r"state.radii\[0\] = [\d.]+ differs from this simulation's [\d.]+"):
         sim.state = st
     st = sim.state
     st.positions[1] = st.positions[0]
