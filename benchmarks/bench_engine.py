@@ -147,9 +147,11 @@ def aged_labels(n, eta, age, repeat=3):
 
 def calendar_cost(n, events=2_000_000, repeat=3):
     """ns per event of the calendar alone, in the engine's pattern: pop the earliest event,
-    give its disk a new key (exponential delay of mean 1/N of the keys' spread) and, 7 times
-    in 10, also a nearby label (the partner). Delays drawn beforehand, so only the tournament
-    tree is timed (calendar.top / calendar.update, the kernels the engine calls)."""
+    give its disk a new key (an exponential delay with the keys' own mean) and, 7 times in
+    10, also a disk 1-8 labels away (the partner; in a relaxed Morton-numbered state about
+    two thirds of the partners are that close, the others further). Delays drawn
+    beforehand, so only the tournament tree is timed (calendar.top / calendar.update, the
+    kernels the engine calls), without the scans competing for cache."""
     import numba as nb
     import numpy as np
 

@@ -16,17 +16,19 @@ with the contact computation and with the reads only:
 * ``reads, cell-sorted``: the rows copied in cell order, so a block is three contiguous runs
   of memory (the best possible layout for one scan; evmd cannot keep it, as disks change
   cells);
-* the same, with the rows of the next two scans prefetched (perfect knowledge of the
-  future, which no event-driven code has).
+* the same, with the rows of the scan two ahead prefetched (knowledge of the future, which
+  no event-driven code has).
 
 Plus the latency of one dependent load in a random cycle through an array of the size of
-the engine's arrays (``load latency``: L2 at N = 2000, L3 above ~20000 on this machine), and
-the engine's own cost per collision at each N (``engine``, elastic, best of 3 runs).
+the engine's arrays (``load latency``; at N = 2000 it fits L2, above that the misses may go
+to L3, DRAM or the TLB: this machine's counters are not readable), and the engine's own cost
+per collision at each N (``engine``, elastic, best of 3 runs).
 
-The last columns turn the growth of the cheapest way of reading into a floor: a collision
-needs two scans, so its reads cost at least 2 x (scan(N) - scan(2000)) more than at
-N = 2000, unless the core hides them behind computation. That extra, as a share of the
-engine's N = 2000 cost per collision, is to be compared with the 30% allowed.
+The last columns turn the growth of the reads into a floor: a collision needs two scans,
+so its reads cost 2 x (reads(N) - reads(reference)) more than at the reference N, for the
+way of reading that grows least (unless the core hides them behind computation). That
+extra, as a share of the engine's cost per collision at the reference, is to be compared
+with the 30% allowed.
 CPU time of this process; best of 3 after a warm-up.
 """
 
@@ -201,16 +203,15 @@ def main():
                                     "floor: 2 x extra reads", "floor / engine(ref)"])
     widths = [7, 4] + [max(len(h), 8) for h in head[2:]]
     print(fmt_row(head, widths))
-    ref = None
+    ref = None  # the first case's results
     for n, eta in _specs(args.cases):
         r = measure(n, eta, int(args.scans))
-        cheapest = min(r[k] for k in kinds[1:])
         if ref is None:
-            ref = (cheapest, r["engine"])
-        extra = 2 * (cheapest - ref[0])
+            ref = r
+        extra = 2 * min(r[k] - ref[k] for k in kinds[1:])
         print(fmt_row([n, eta] + [f"{r[k]:.0f}" for k in kinds]
                       + [f"{r['load latency']:.0f}", f"{r['engine']:.0f}", f"{extra:.0f}",
-                         f"{extra / ref[1]:.2f}"], widths), flush=True)
+                         f"{extra / ref['engine']:.2f}"], widths), flush=True)
 
 
 if __name__ == "__main__":
