@@ -196,7 +196,8 @@ def main():
                     help="the first case is the reference of the floor columns")
     ap.add_argument("--scans", type=float, default=8e5, help="scans per timing")
     args = ap.parse_args()
-    print(f"load average {os.getloadavg()[0]:.2f}; ns per scan of a 3 x 3 block at random "
+    print(f"# {time.strftime('%Y-%m-%d %H:%M')}, load average {os.getloadavg()[0]:.2f}; "
+          f"ns per scan of a 3 x 3 block at random "
           f"disks; CPU time, best of 3")
     kinds = ["evmd scan", "reads, cell lists", "reads, cell-sorted", "sorted + prefetch"]
     head = (["N", "eta"] + kinds + ["load latency", "engine ns/collision",
