@@ -181,20 +181,37 @@ def q_top(q, key):
     return i, key[i]
 
 
-def new_queue(key, delta, nb_buckets):
-    """A calendar queue over the keys in ``key`` (particle i's key at key[i]); meta holds
-    (heap size, current bucket, number of finite keys)."""
+def new_queue(keys, delta, nb_buckets, rows=False):
+    """A calendar queue over ``keys`` (particle i's key at keys[i]): (queue, key array the
+    queue orders). meta holds (heap size, current bucket, number of finite keys). With
+    ``rows`` every particle's key, links, place and heap position share one 64-byte row
+    (strided views of one array), so an update touches one line per particle."""
     from collections import namedtuple
 
-    n = len(key)
+    from evmd.kernels.layout import rows as aligned_rows
+
+    n = len(keys)
+    if rows:
+        node = aligned_rows(n, 8, np.int64)
+        key = node.view(np.float64)[:, 0]
+        key[:] = keys
+        nxt, prv, where, hpos = node[:, 1], node[:, 2], node[:, 3], node[:, 4]
+        nxt[:] = -1
+        prv[:] = -1
+        where[:] = NONE
+    else:
+        key = np.array(keys, dtype=np.float64)
+        nxt, prv, where, hpos = (np.full(n, -1), np.full(n, -1), np.full(n, NONE),
+                                 np.zeros(n, np.int64))
+    finite = np.isfinite(key)
     Q = namedtuple("Q", "heap hpos nxt prv where heads meta inv_delta nb")
-    q = Q(heap=np.zeros(n, np.int64), hpos=np.zeros(n, np.int64), nxt=np.full(n, -1),
-          prv=np.full(n, -1), where=np.full(n, NONE), heads=np.full(nb_buckets + 1, -1),
-          meta=np.array([0, int(np.floor(key[np.isfinite(key)].min() / delta)) if
-                         np.isfinite(key).any() else 0, int(np.isfinite(key).sum())]),
+    q = Q(heap=np.zeros(n, np.int64), hpos=hpos, nxt=nxt, prv=prv, where=where,
+          heads=np.full(nb_buckets + 1, -1),
+          meta=np.array([0, int(np.floor(key[finite].min() / delta)) if finite.any() else 0,
+                         int(finite.sum())]),
           inv_delta=np.array([1.0 / delta]), nb=int(nb_buckets))
     _fill(q, key)
-    return q
+    return q, key
 
 
 @kernel
@@ -245,7 +262,7 @@ def compare(n, events, per_bucket, repeat=3):
     nb_buckets = int(np.ceil(4.0 / delta))  # a horizon of 4 mean delays (2% overflow)
     res = {}
     check = {}
-    for name in ("tree", "queue"):
+    for name in ("tree", "queue", "queue, rows"):
         best = np.inf
         for r in range(repeat + 1):  # the first run compiles
             out = np.zeros((min(events, 200_000), 2))
@@ -257,8 +274,7 @@ def compare(n, events, per_bucket, repeat=3):
                 t0 = time.process_time()
                 _run_tree(cal, n, delay, partner, out)
             else:
-                key = keys0.copy()
-                q = new_queue(key, delta, nb_buckets)
+                q, key = new_queue(keys0, delta, nb_buckets, rows=name == "queue, rows")
                 t0 = time.process_time()
                 _run_queue(q, key, n, delay, partner, out)
             dt = time.process_time() - t0
@@ -266,10 +282,11 @@ def compare(n, events, per_bucket, repeat=3):
                 best = min(best, dt)
         res[name] = best / events * 1e9
         check[name] = out
-    if not np.array_equal(check["tree"], check["queue"]):
-        k = int(np.argmax(np.any(check["tree"] != check["queue"], axis=1)))
-        raise AssertionError(f"N = {n}: the calendars differ at event {k}: "
-                             f"{check['tree'][k]} against {check['queue'][k]}")
+    for name in ("queue", "queue, rows"):
+        if not np.array_equal(check["tree"], check[name]):
+            k = int(np.argmax(np.any(check["tree"] != check[name], axis=1)))
+            raise AssertionError(f"N = {n}: {name} and the tree differ at event {k}: "
+                                 f"{check[name][k]} against {check['tree'][k]}")
     return res
 
 
@@ -283,13 +300,15 @@ def main():
     print(f"# {time.strftime('%Y-%m-%d %H:%M')}, load average {os.getloadavg()[0]:.2f}; "
           f"ns per event (pop + 1.7 updates), "
           f"best of 3, CPU time; same pops checked on the first 200000 events")
-    widths = [7, 10, 8, 8, 11]
-    print(fmt_row(["N", "per bucket", "tree", "queue", "queue/tree"], widths))
+    widths = [7, 10, 8, 8, 11, 12, 16]
+    print(fmt_row(["N", "per bucket", "tree", "queue", "queue/tree", "queue, rows",
+                   "queue, rows/tree"], widths))
     for n in args.n:
         for pb in args.per_bucket:
             r = compare(n, int(args.events), pb)
             print(fmt_row([n, pb, f"{r['tree']:.0f}", f"{r['queue']:.0f}",
-                           f"{r['queue'] / r['tree']:.2f}"], widths), flush=True)
+                           f"{r['queue'] / r['tree']:.2f}", f"{r['queue, rows']:.0f}",
+                           f"{r['queue, rows'] / r['tree']:.2f}"], widths), flush=True)
 
 
 if __name__ == "__main__":
