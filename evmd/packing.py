@@ -213,10 +213,10 @@ def _growth_world(pos, vel, radii, masses, pinned, large, box, w_min):
     pf[:, L.X:L.Z + 1] = pos
     pf[:, L.UX:L.UZ + 1] = vel
     pf[:, L.RADIUS] = radii
-    pf[:, L.MASS] = masses
     pf[:, L.INV_MASS] = np.where(pinned, 0.0, 1.0 / masses)
     pe = L.rows(n, L.NE, np.float64)
     pe[:, L.COLL_S] = np.inf
+    pe[:, L.MASS] = masses
     pe[:, L.CROSS_S] = np.inf
     pe[:, L.KICK_S] = np.inf
     pe[:, L.FORCE_S] = np.inf
@@ -226,7 +226,7 @@ def _growth_world(pos, vel, radii, masses, pinned, large, box, w_min):
     w = L.World(
         pf=pf, pe=pe, pi=pi, cal=calendar.new(n),
         head=np.full(ncx * ncz, -1, dtype=np.int64),
-        link=L.new_link(n),
+        link=L.new_link(pf),
         large_ids=np.flatnonzero(large).astype(np.int64), force=np.zeros((1, 2)),
         counters=np.zeros(L.N_COUNTERS, dtype=np.int64), accum=np.zeros(L.N_ACCUMULATORS),
         pairs=np.zeros((L.N_SPECIES, L.N_SPECIES), dtype=np.int64))

@@ -221,10 +221,10 @@ class Simulation:
         pf[:, L.X:L.Z + 1] = state.positions
         pf[:, L.UX:L.UZ + 1] = state.velocities
         pf[:, L.RADIUS] = state.radii
-        pf[:, L.MASS] = state.masses
         pf[:, L.INV_MASS] = 1.0 / state.masses
         pe = L.rows(n, L.NE, np.float64)
         pe[:, L.LAST_COLL] = -np.inf
+        pe[:, L.MASS] = state.masses
         pe[:, L.KICK_T] = np.inf
         if kick_mode:
             k = np.flatnonzero(kickable)
@@ -241,7 +241,7 @@ class Simulation:
         self.w = World(
             pf=pf, pe=pe, pi=pi, cal=calendar.new(n),
             head=np.full(der.ncx * der.ncz, -1, dtype=np.int64),
-            link=L.new_link(n),
+            link=L.new_link(pf),
             large_ids=np.flatnonzero(large).astype(np.int64), force=force,
             counters=np.zeros(L.N_COUNTERS, dtype=np.int64), accum=np.zeros(L.N_ACCUMULATORS),
             pairs=np.zeros((L.N_SPECIES, L.N_SPECIES), dtype=np.int64))
@@ -269,7 +269,7 @@ class Simulation:
     @property
     def masses(self) -> np.ndarray:
         """Read-only view of the masses [m_s]."""
-        return _read_only(self.w.pf[:, L.MASS])
+        return _read_only(self.w.pe[:, L.MASS])
 
     @property
     def species(self) -> np.ndarray:
@@ -468,7 +468,8 @@ class Simulation:
             "params": self.prm._asdict(), "derived": self.derived.to_dict(),
             "box": {"lx": self.box.lx, "lz": self.box.lz, "boundary": self.box.boundary},
             "start_meta": dict(self.start_meta), "operations": ops,
-            "world": {name: np.array(a, copy=True) for name, a in self.w._asdict().items()},
+            "world": {name: np.array(a, copy=True) for name, a in self.w._asdict().items()
+                      if name not in L.DERIVED_ARRAYS},
         }
 
     @classmethod
@@ -501,6 +502,8 @@ class Simulation:
         sim.prm = Params(**{**ckpt["params"], "prefetch": 0})
         arrays = {}
         for name in World._fields:
+            if name in L.DERIVED_ARRAYS:
+                continue
             a = np.asarray(ckpt["world"][name], dtype=L.WORLD_DTYPES[name])
             # fresh, cache-line aligned copies, as __init__ makes them
             if a.size == 0:
@@ -508,6 +511,7 @@ class Simulation:
             else:
                 arrays[name] = L.rows(len(a), a.size // len(a), a.dtype,
                                       fill=a.reshape(len(a), -1)).reshape(a.shape)
+        arrays["link"] = L.link_view(arrays["pf"])
         sim.w = World(**arrays)
         sim.prm = sim.prm._replace(prefetch=int(L.prefetch_level(sim.w)))
         sim._operations = []

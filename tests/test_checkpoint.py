@@ -140,7 +140,10 @@ def test_python_api_checkpoint_roundtrip(tmp_path):
         evmd.Simulation.from_checkpoint(ckpt, operations=[])
     # a checkpoint of another array layout (older evmd: no "layout" entry) is refused by name
     old = {k: v for k, v in ckpt.items() if k != "layout"}
-    with pytest.raises(ValueError, match=r"checkpoint layout = 1 .* this evmd uses layout 2"):
+    from evmd.kernels.layout import LAYOUT_VERSION
+
+    with pytest.raises(ValueError,
+                       match=rf"checkpoint layout = 1 .* this evmd uses layout {LAYOUT_VERSION}"):
         evmd.Simulation.from_checkpoint(old, operations=[rc])
     # from_checkpoint bypasses __init__: it must set every attribute __init__ sets
     assert set(vars(c)) == set(vars(a))

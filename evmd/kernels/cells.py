@@ -20,23 +20,23 @@ INF = np.inf
 def insert(pi, head, link, i, c):
     h = head[c]
     link[i, NXT] = h
-    link[i, PRV] = -1
+    pi[i, PRV] = -1
     if h >= 0:
-        link[h, PRV] = i
+        pi[h, PRV] = i
     head[c] = i
     pi[i, CELL] = c
 
 
 @kernel(inline=True)
 def remove(pi, head, link, i):
-    p = link[i, PRV]
+    p = pi[i, PRV]
     n = link[i, NXT]
     if p >= 0:
         link[p, NXT] = n
     else:
         head[pi[i, CELL]] = n
     if n >= 0:
-        link[n, PRV] = p
+        pi[n, PRV] = p
 
 
 @kernel(inline=True)
@@ -218,7 +218,7 @@ def build(pf, pi, head, link, prm):
         if pi[i, LARGE]:
             pi[i, CELL] = cx + prm.ncx * cz
             link[i, NXT] = -1
-            link[i, PRV] = -1
+            pi[i, PRV] = -1
         else:
             insert(pi, head, link, i, cx + prm.ncx * cz)
 

@@ -70,7 +70,7 @@ def choose_partner(pf, pi, head, link, large_ids, prm, i, s, rng):
 
 
 @kernel(inline=True)
-def apply_impulse(pf, pi, link, prm, i, s, dpx, dpz):
+def apply_impulse(pf, pe, link, prm, i, s, dpx, dpz):
     """Add a true momentum change (dpx, dpz) to particle i (streamed to s).
     Returns the kinetic energy injected (true velocities)."""
     f = decay(s, prm.gamma)
@@ -81,4 +81,4 @@ def apply_impulse(pf, pi, link, prm, i, s, dpx, dpz):
     pf[i, UX] = ux + dux
     pf[i, UZ] = uz + duz
     link[i, COUNT] += 1
-    return 0.5 * pf[i, MASS] * f * f * (dux * (2.0 * ux + dux) + duz * (2.0 * uz + duz))
+    return 0.5 * pe[i, MASS] * f * f * (dux * (2.0 * ux + dux) + duz * (2.0 * uz + duz))

@@ -159,7 +159,7 @@ def _wall_collision(pf, pe, pi, link, counters, accum, prm, i, code, s):
         f = decay(s, prm.gamma)
         eps, guarded = wall_restitution_for(pf, pe, i, s, u * f, prm)
         du = reflect(pf, i, axis, eps)
-        accum[F_WALL_IMPULSE] += pf[i, MASS] * du * f
+        accum[F_WALL_IMPULSE] += pe[i, MASS] * du * f
         counters[C_WALL] += 1
         if guarded:
             counters[C_GUARDED] += 1
@@ -183,14 +183,14 @@ def _kick(pf, pe, pi, head, link, large_ids, counters, accum, prm, i, s, rng):
     stream(pf, i, s)
     dpx = prm.kick_amplitude * rng.standard_normal()
     dpz = prm.kick_amplitude * rng.standard_normal()
-    accum[F_KICK_ENERGY] += apply_impulse(pf, pi, link, prm, i, s, dpx, dpz)
+    accum[F_KICK_ENERGY] += apply_impulse(pf, pe, link, prm, i, s, dpx, dpz)
     counters[C_KICKS] += 1
     if prm.kick_mode == 2:
         j, fallback = choose_partner(pf, pi, head, link, large_ids, prm, i, s, rng)
         if fallback:
             counters[C_KICK_FALLBACK] += 1
         stream(pf, j, s)
-        accum[F_KICK_ENERGY] += apply_impulse(pf, pi, link, prm, j, s, -dpx, -dpz)
+        accum[F_KICK_ENERGY] += apply_impulse(pf, pe, link, prm, j, s, -dpx, -dpz)
     pe[i, KICK_T] += prm.kick_mean_interval * rng.standard_exponential()
     pe[i, KICK_S] = s_of_t(pe[i, KICK_T], prm.gamma)
     return j
@@ -201,7 +201,7 @@ def _force_kick(pf, pe, pi, link, force, counters, accum, prm, i, s):
     stream(pf, i, s)
     dpx = force[i, 0] * prm.force_interval
     dpz = force[i, 1] * prm.force_interval
-    apply_impulse(pf, pi, link, prm, i, s, dpx, dpz)
+    apply_impulse(pf, pe, link, prm, i, s, dpx, dpz)
     accum[F_FORCE_IMPULSE_X] += dpx
     accum[F_FORCE_IMPULSE_Z] += dpz
     counters[C_FORCE_KICKS] += 1

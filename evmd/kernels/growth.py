@@ -196,12 +196,12 @@ def _predict_after_crossing(pf, pe, pi, cal, head, link, gp, i, t, d):
 
 # ----------------------------------------------------------------------------- collisions
 @kernel(inline=True)
-def _kinetic(pf, i):
-    return 0.5 * pf[i, MASS] * (pf[i, UX] * pf[i, UX] + pf[i, UZ] * pf[i, UZ])
+def _kinetic(pf, pe, i):
+    return 0.5 * pe[i, MASS] * (pf[i, UX] * pf[i, UX] + pf[i, UZ] * pf[i, UZ])
 
 
 @kernel
-def _pair_collision(pf, pi, link, counters, accum, gp, i, j, t):
+def _pair_collision(pf, pe, pi, link, counters, accum, gp, i, j, t):
     """Elastic collision relative to the growing contact surface (separation speed
     sigma rate); momentum conserved, pinned disks (INV_MASS 0) keep u = 0."""
     stream(pf, i, t)
@@ -217,7 +217,7 @@ def _pair_collision(pf, pi, link, counters, accum, gp, i, j, t):
     counters[C_COLLISIONS] += 1
     if gn >= sd:
         return  # surfaces already separating (round-off): nothing to do
-    ke0 = _kinetic(pf, i) + _kinetic(pf, j)
+    ke0 = _kinetic(pf, pe, i) + _kinetic(pf, pe, j)
     dgn = 2.0 * (sd - gn) + _SEPARATION_BIAS * sd
     mu = 1.0 / (pf[i, INV_MASS] + pf[j, INV_MASS])
     ai = mu * pf[i, INV_MASS] * dgn
@@ -226,21 +226,21 @@ def _pair_collision(pf, pi, link, counters, accum, gp, i, j, t):
     pf[i, UZ] += ai * nz
     pf[j, UX] -= aj * nx
     pf[j, UZ] -= aj * nz
-    accum[G_KINETIC] += _kinetic(pf, i) + _kinetic(pf, j) - ke0
+    accum[G_KINETIC] += _kinetic(pf, pe, i) + _kinetic(pf, pe, j) - ke0
     accum[G_VIRIAL] += sig * scale_at(gp, t) * mu * dgn
     link[i, COUNT] += 1
     link[j, COUNT] += 1
 
 
 @kernel
-def _wall_collision(pf, pi, link, counters, accum, gp, i, code, t):
+def _wall_collision(pf, pe, pi, link, counters, accum, gp, i, code, t):
     """Elastic reflection relative to the growing disk surface: at the high wall
     (u + rd)' = -(u + rd), at the low wall (u - rd)' = -(u - rd)."""
     stream(pf, i, t)
     axis = 0 if (code == WALL_XLO or code == WALL_XHI) else 1
     rd = pf[i, RADIUS] * gp.rate
     u = pf[i, UX + axis]
-    ke0 = _kinetic(pf, i)
+    ke0 = _kinetic(pf, pe, i)
     if code == WALL_XHI or code == WALL_ZHI:
         if u + rd <= 0.0:
             return
@@ -249,7 +249,7 @@ def _wall_collision(pf, pi, link, counters, accum, gp, i, code, t):
         if u - rd >= 0.0:
             return
         pf[i, UX + axis] = -u + (2.0 + _SEPARATION_BIAS) * rd
-    accum[G_KINETIC] += _kinetic(pf, i) - ke0
+    accum[G_KINETIC] += _kinetic(pf, pe, i) - ke0
     counters[C_WALL] += 1
     link[i, COUNT] += 1
 
@@ -297,10 +297,10 @@ def advance(w, gp, t_end, max_events, kinetic_max):
                     counters[C_STALE] += 1
                     stream(pf, i, t)
                 else:
-                    _pair_collision(pf, pi, link, counters, accum, gp, i, j, t)
+                    _pair_collision(pf, pe, pi, link, counters, accum, gp, i, j, t)
                     b = j
             else:
-                _wall_collision(pf, pi, link, counters, accum, gp, i, j, t)
+                _wall_collision(pf, pe, pi, link, counters, accum, gp, i, j, t)
         else:
             stream(pf, i, t)
             d = pi[i, CROSS_DIR]

@@ -55,8 +55,8 @@ def collide(pf, pe, i, j, s, dx, dz, prm):
     if eps < 1.0 and _guarded(pf, pe, i, j, s, gn * f, prm):
         eps = 1.0
         guarded = True
-    mi = pf[i, MASS]
-    mj = pf[j, MASS]
+    mi = pe[i, MASS]
+    mj = pe[j, MASS]
     jn = (1.0 + eps) * mi * mj / (mi + mj) * gn  # scaled impulse along n (negative)
     ai = jn * pf[i, INV_MASS]
     aj = jn * pf[j, INV_MASS]

@@ -1,19 +1,21 @@
 """Flat-array layout shared by the Python side and the numba kernels.
 
 Per-particle data are rows of C-contiguous arrays (array of structs), split by who reads
-them, each row one 64-byte cache line (16 bytes for ``link``):
+them, each row one 64-byte cache line:
 
-* ``pf`` (N, 8) float64: position, scaled velocity, clock, radius, mass -- read for every
-  neighbour test and every collision;
-* ``link`` (N, 4) int32: cell-list links and the collision counter -- read for every
-  neighbour;
-* ``pe`` (N, 8) float64 and ``pi`` (N, 16) int32: scheduled events and bookkeeping -- read
-  only for the particles that take part in an event.
+* ``pf`` (N, 8) float64: position, scaled velocity, clock, radius, the cell-list link and
+  collision counter (two int32 in one column, read through the int32 view ``link``), inverse
+  mass -- everything a neighbour test and the walk to the next neighbour read, in one line;
+* ``pe`` (N, 8) float64 and ``pi`` (N, 16) int32: scheduled events, mass and bookkeeping
+  (the cell list's back link among them) -- read only for the particles that take part in
+  an event.
 
-At N = 20000 the first two take 1.6 MB and stay in a 2 MB L2; with everything in one 256-byte
-row (layout 1) they did not, and moving the counter next to the links alone gave +35%
-(docs/performance.md). The kernels receive the arrays inside one namedtuple ``World`` plus a
-namedtuple ``Params`` of scalars (no jitclass).
+At N = 20000 ``pf`` takes 1.3 MB and stays in a 2 MB L2; with everything in one 256-byte row
+(layout 1) it did not. Layout 2 kept the links and counters in a 16-byte row of their own
+(+35% against layout 1); layout 3 puts them into ``pf``, in place of the mass, so a
+neighbour is one line instead of two (+0.5-7% in A/B runs, docs/performance.md). The kernels
+receive the arrays inside one namedtuple ``World`` plus a namedtuple ``Params`` of scalars
+(no jitclass).
 
 Velocities in ``pf[:, UX:UZ+1]`` are *scaled* velocities u = v exp(gamma t) of the current
 epoch (see dynamics.py); at an epoch boundary (all clocks 0) they are the true velocities.
@@ -24,7 +26,7 @@ from collections import namedtuple
 import numpy as np
 
 # Version of this layout; stored in checkpoints, which only resume under the same layout.
-LAYOUT_VERSION = 2
+LAYOUT_VERSION = 3
 
 # --- pf columns (float64, 64-byte rows): everything a neighbour test or a collision reads.
 # Kept to one cache line per disk so that the hot data of N = 20000 disks (1.3 MB) fits L2.
@@ -34,7 +36,8 @@ UX = 2         # [R_s/time] scaled velocity
 UZ = 3
 SCLOCK = 4     # rescaled time of the last update (delayed states)
 RADIUS = 5     # [R_s]
-MASS = 6       # [m_s]
+LINKS = 6      # two int32: the cell-list link NXT and the collision counter COUNT, read
+               # through the int32 view World.link (link_view), so a neighbour is one line
 INV_MASS = 7   # [1/m_s]
 NF = 8
 
@@ -47,9 +50,11 @@ KICK_T = 3     # [time] next stochastic kick, real time since the epoch start
 KICK_S = 4     # the same in rescaled time
 FORCE_T = 5    # [time] next force kick (inf for unforced particles)
 FORCE_S = 6
+MASS = 7       # [m_s] (only event handlers need it)
 NE = 8
 
-# --- pi columns (int32, 64-byte rows; 0-2 free since layout 2 moved COUNT and the links)
+# --- pi columns (int32, 64-byte rows; 1-2 free)
+PRV = 0        # cell-list back link (read only when a disk leaves a cell)
 CELL = 3       # cell index cx + ncx * cz
 PARTNER = 4    # collision partner, or a WALL_* code (< 0), or NO_PARTNER
 PCOUNT = 5     # partner's COUNT when the collision was predicted
@@ -61,12 +66,10 @@ LARGE = 10     # 1: too large for the cell grid (the intruder); kept out of the 
 KICKABLE = 11  # 1: takes part in the stochastic kicks
 NI = 16
 
-# --- link columns (int32, 16-byte rows): what is read for every neighbour besides pf.
-NXT = 0        # cell list links
-PRV = 1
-COUNT = 2      # velocity changes so far (lazy invalidation of partners' events); read
+# --- link columns: World.link is an (N, 2) int32 view of pf[:, LINKS] (link_view)
+NXT = 0        # cell list link
+COUNT = 1      # velocity changes so far (lazy invalidation of partners' events); read
                # when the best partner is stored, next to the NXT just read
-NL = 4
 
 World = namedtuple(
     "World",
@@ -76,8 +79,8 @@ World = namedtuple(
         "pi",         # (N, NI) int32 per-particle integers (64-byte rows)
         "cal",        # (4P,) float64 tournament tree, (time, winner) per node (calendar.py)
         "head",       # (ncx*ncz,) int64 first particle of each cell, -1 if empty
-        "link",       # (N, NL) int32 cell-list links and collision counters; kept apart
-                      # from ``pi`` so that a neighbour costs 16 bytes here, not a row
+        "link",       # (N, 2) int32 view of pf[:, LINKS]: cell-list link and collision
+                      # counter (link_view; rebuilt from pf, not stored in checkpoints)
         "large_ids",  # (K,) int64 indices of the large particles
         "force",      # (N, 2) float64 [m_s R_s/time^2] constant pulling force (Eq. 3)
         "counters",   # (N_COUNTERS,) int64, see C_*
@@ -98,9 +101,16 @@ def rows(n, ncols, dtype, fill=0):
     return a
 
 
-def new_link(n):
-    """Empty cell-list links (-1) and zero collision counters for n particles."""
-    link = rows(n, NL, np.int32, fill=-1)
+def link_view(pf):
+    """The (N, 2) int32 view [NXT, COUNT] of pf[:, LINKS]: same memory, so a neighbour's
+    link and counter come with its row."""
+    return pf.view(np.int32)[:, 2 * LINKS:2 * LINKS + 2]
+
+
+def new_link(pf):
+    """The link view of pf with empty cell-list links (-1) and zero collision counters."""
+    link = link_view(pf)
+    link[:, NXT] = -1
     link[:, COUNT] = 0
     return link
 
@@ -111,6 +121,9 @@ WORLD_DTYPES = {
     "link": np.int32, "large_ids": np.int64, "force": np.float64, "counters": np.int64,
     "accum": np.float64, "pairs": np.int64,
 }
+
+# World arrays a checkpoint does not store: views of the others (link_view)
+DERIVED_ARRAYS = ("link",)
 
 # Scalars; all floats in simulation units (R_s = 1, m_s = 1, k_B T = 1).
 Params = namedtuple(
@@ -172,7 +185,8 @@ def prefetch_level(world):
     noise at N = 2000-10000 (-8% to 0%); the first disk of every scanned cell as well
     (level 2) loses 1-12% up to N = 20000 and gains 13-15% over level 1 at N = 50000 (14 MB)
     and 200000. Hence level 1 above half the L2 size, level 2 above four times it."""
-    nbytes = sum(a.nbytes for a in world)
+    nbytes = sum(a.nbytes for name, a in zip(getattr(world, '_fields', [''] * len(world)), world)
+                 if name not in DERIVED_ARRAYS)
     l2 = cache_bytes(2)
     return 2 if nbytes > 4 * l2 else (1 if 2 * nbytes > l2 else 0)
 
