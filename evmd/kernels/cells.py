@@ -130,18 +130,16 @@ def _prefetch_cells(pf, head, link, prm, xlo, xhi, xw, zlo, zhi, zw):
         for kx in range(xlo, xhi + 1):
             j = head[(wrap(kx, prm.ncx) if xw else kx) + prm.ncx * cz]
             if j >= 0:
-                prefetch_row(pf, j)
-                prefetch_row(link, j)
+                prefetch_row(pf, j)  # its link too: link is a view of pf
 
 
 @kernel(inline=True)
 def prefetch_disk(pf, pe, pi, link, i):
-    """Start loading all four rows of disk i: an event handler reads them one after the
-    other (pe to see the event, pi for the partner, then link and pf)."""
+    """Start loading the three rows of disk i: an event handler reads them one after the
+    other (pe to see the event, pi for the partner, then pf, which holds its link)."""
     prefetch_row(pe, i)
     prefetch_row(pi, i)
     prefetch_row(pf, i)
-    prefetch_row(link, i)
 
 
 @kernel
