@@ -56,7 +56,10 @@ def measure(cfg, events):
     c = sim.counters
     dt = sim.wall_seconds - w0
     d = {k: c[k] - c0[k] for k in c if isinstance(c[k], int)}
-    mem = sum(a.nbytes for a in sim.w) / sim.n
+    from evmd.kernels.layout import DERIVED_ARRAYS
+
+    mem = sum(a.nbytes for name, a in sim.w._asdict().items()
+              if name not in DERIVED_ARRAYS) / sim.n  # a view (link) is not memory of its own
     return sim, dt, d, mem
 
 

@@ -49,7 +49,7 @@ from evmd import Simulation  # noqa: E402
 from evmd.kernels._jit import prefetch_row  # noqa: E402
 from evmd.kernels.cells import block_of, scan_block, wrap  # noqa: E402
 from evmd.kernels.engine import _pair_ds  # noqa: E402
-from evmd.kernels.layout import CELL, NXT, SCLOCK, UX, X  # noqa: E402
+from evmd.kernels.layout import CELL, DERIVED_ARRAYS, NXT, SCLOCK, UX, X  # noqa: E402
 
 
 @nb.njit(cache=True)
@@ -184,7 +184,8 @@ def measure(n, eta, scans):
         "sorted + prefetch": _best_ns(_scans_sorted, (rows, start, prm.ncx, prm.ncz, at, 2),
                                       scans),
     }
-    out["load latency"] = load_latency(sum(a.nbytes for a in w))
+    out["load latency"] = load_latency(sum(a.nbytes for name, a in w._asdict().items()
+                                           if name not in DERIVED_ARRAYS))
     out["engine"] = 1e9 / best_of(n, eta, 3)
     return out
 
