@@ -1,7 +1,8 @@
 """Checkpoints: storing ``Simulation.checkpoint()`` in HDF5, and atomic file replacement.
 
 A checkpoint is the group ``/checkpoint`` of ``DIR/run.h5`` (see evmd.io for why it lives in
-the run file): the World arrays as datasets ``world/<name>`` with their exact dtypes, and every
+the run file): the World arrays as datasets ``world/<name>`` with their exact dtypes (all but
+the views of other arrays, layout.DERIVED_ARRAYS, which are rebuilt on reading), and every
 scalar (time, rng state, Params, Derived, operations' next trigger indices, config, seed,
 version, wall_seconds, the run's sample and frame counts) as one JSON attribute ``meta``.
 JSON keeps Python ints exactly (the 128-bit PCG64 state) and floats exactly (repr round-trip,
@@ -30,6 +31,21 @@ TMP_SUFFIX = ".tmp"
 
 class CheckpointError(ValueError):
     """A checkpoint is missing, damaged or does not fit the run."""
+
+
+def check_layout(ckpt: dict) -> None:
+    """Refuse a checkpoint (dict of read_checkpoint / Simulation.checkpoint) whose engine
+    arrays have another layout than this evmd's (kernels/layout.py LAYOUT_VERSION): its
+    columns would be read as the wrong quantities. Raises CheckpointError."""
+    from .kernels.layout import LAYOUT_VERSION
+
+    layout = int(ckpt.get("layout", 1))  # checkpoints before layout 2 carry no entry
+    if layout != LAYOUT_VERSION:
+        raise CheckpointError(
+            f"checkpoint layout = {layout} (written by evmd {ckpt.get('version', '?')}), this "
+            f"evmd uses layout {LAYOUT_VERSION}: its engine arrays are stored in another "
+            f"order. Resume it with an evmd whose LAYOUT_VERSION (evmd/kernels/layout.py) is "
+            f"{layout}, or run it again from its config")
 
 
 # ----------------------------------------------------------------------------- atomic files

@@ -15,6 +15,7 @@ from typing import Optional
 
 import typer
 
+from .checkpoint import CheckpointError
 from .config import ConfigError, Config, load_config
 from .io import RunData, RunFileError
 from .runner import RunBusyError, RunExistsError, RunWriteError
@@ -26,7 +27,7 @@ app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Event-driven MD of driven granular hard disks (evmd).")
 
 USER_ERRORS = (ConfigError, RunExistsError, RunFileError, SimulationError, FileNotFoundError,
-               RunBusyError, RunWriteError, PermissionError)
+               RunBusyError, RunWriteError, PermissionError, CheckpointError)
 
 
 def _fail(exc) -> None:

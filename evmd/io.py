@@ -33,7 +33,8 @@ import h5py
 import numpy as np
 
 from . import __version__
-from .checkpoint import CheckpointError, atomic_h5, read_checkpoint, write_checkpoint
+from .checkpoint import (CheckpointError, atomic_h5, check_layout, read_checkpoint,
+                         write_checkpoint)
 from .config import Config, ConfigError
 from .observables import sample
 from .state import Box, State
@@ -288,6 +289,7 @@ def read_resume_point(path) -> tuple[dict, dict, RunData]:
     try:
         with h5py.File(run.path, "r") as h5:
             ckpt = read_checkpoint(h5["checkpoint"])
+        check_layout(ckpt)  # before anything in the run directory is touched
     except CheckpointError as exc:
         raise RunFileError(str(exc)) from None
     except OSError as exc:

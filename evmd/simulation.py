@@ -23,6 +23,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from . import theory
+from .checkpoint import check_layout
 from .config import Config, ConfigError, as_config
 from .interrupt import InterruptGuard
 from .kernels import calendar
@@ -481,12 +482,7 @@ class Simulation:
         ``config`` replaces the stored one (only [run]/[output] may differ, e.g. a longer run)."""
         from .state import Box
 
-        layout = int(ckpt.get("layout", 1))
-        if layout != L.LAYOUT_VERSION:
-            raise ValueError(
-                f"checkpoint layout = {layout} (written by evmd {ckpt.get('version', '?')}), "
-                f"this evmd uses layout {L.LAYOUT_VERSION}: resume it with the evmd version "
-                f"that wrote it, or start the run again")
+        check_layout(ckpt)
         sim = cls.__new__(cls)
         sim.config = as_config(config) if config is not None else Config.from_dict(
             json.loads(ckpt["config"]))
@@ -511,7 +507,8 @@ class Simulation:
             else:
                 arrays[name] = L.rows(len(a), a.size // len(a), a.dtype,
                                       fill=a.reshape(len(a), -1)).reshape(a.shape)
-        arrays["link"] = L.link_view(arrays["pf"])
+        for name, make in L.DERIVED_ARRAYS.items():
+            arrays[name] = make(arrays)
         sim.w = World(**arrays)
         sim.prm = sim.prm._replace(prefetch=int(L.prefetch_level(sim.w)))
         sim._operations = []

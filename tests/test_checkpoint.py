@@ -65,10 +65,16 @@ def snapshot(run_dir) -> dict:
     return out
 
 
+def same_bytes(a: np.ndarray, b: np.ndarray) -> bool:
+    """Bit for bit (not ==: pf's link column holds int32 pairs that read as subnormal or NaN
+    doubles, which a float comparison could pass or fail by the CPU's denormal mode)."""
+    return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+
+
 def assert_bitwise(a: dict, b: dict, min_samples=10):
     assert a.keys() == b.keys()
-    differ = [k for k in a if not (np.array_equal(a[k], b[k], equal_nan=True)
-                                   if isinstance(a[k], np.ndarray) else a[k] == b[k])]
+    differ = [k for k in a if not (same_bytes(a[k], b[k]) if isinstance(a[k], np.ndarray)
+                                   else a[k] == b[k])]
     assert not differ, f"not bitwise equal: {differ}"
     assert len(a["observables/time"]) >= min_samples and len(a["traj/position/value"]) >= 5
 
@@ -128,10 +134,14 @@ def test_python_api_checkpoint_roundtrip(tmp_path):
         ckpt = read_checkpoint(h5["checkpoint"])
     assert ckpt["extra"] == {"note": 1}
     rc = ObservableRecorder(0.05)
+    assert "link" not in ckpt["world"]  # a view of pf, rebuilt on reading
     c = evmd.Simulation.from_checkpoint(ckpt, operations=[rc])
+    # the restored link must be a view of the restored pf: a copy would run on unchanged but
+    # leave pf's link column (what the next checkpoint stores) behind
+    assert np.shares_memory(c.w.link, c.w.pf)
     c.run(until=1.0)
     for f in a.w._fields:
-        assert np.array_equal(getattr(a.w, f), getattr(c.w, f)), f
+        assert same_bytes(getattr(a.w, f), getattr(c.w, f)), f
     assert a.rng.bit_generator.state == c.rng.bit_generator.state
     ref, got = ra.arrays(), {k: np.concatenate([rb.arrays()[k], rc.arrays()[k]])
                              for k in ra.arrays()}
@@ -142,7 +152,7 @@ def test_python_api_checkpoint_roundtrip(tmp_path):
     old = {k: v for k, v in ckpt.items() if k != "layout"}
     from evmd.kernels.layout import LAYOUT_VERSION
 
-    with pytest.raises(ValueError,
+    with pytest.raises(CheckpointError,
                        match=rf"checkpoint layout = 1 .* this evmd uses layout {LAYOUT_VERSION}"):
         evmd.Simulation.from_checkpoint(old, operations=[rc])
     # from_checkpoint bypasses __init__: it must set every attribute __init__ sets
@@ -170,6 +180,28 @@ def test_damaged_checkpoint_is_refused(tmp_path):
         evmd.resume(tmp_path / "r", until=0.4)
     with h5py.File(tmp_path / "r" / "run.h5", "r") as h5, pytest.raises(CheckpointError):
         read_checkpoint(h5["checkpoint"])
+
+
+def test_resume_of_another_layout_is_refused_in_one_line(tmp_path):
+    """`evmd resume` of a run whose checkpoint has another array layout (an older evmd): exit
+    status 2, one line naming both layouts, the run directory untouched."""
+    from evmd.kernels.layout import LAYOUT_VERSION
+
+    evmd.run(with_run(DRIVEN["pair-walls"], 0.2, traj=0.05), tmp_path / "r")
+    run_h5 = tmp_path / "r" / "run.h5"
+    with h5py.File(run_h5, "r+") as h5:
+        ckpt = read_checkpoint(h5["checkpoint"])
+        extra = ckpt.pop("extra")
+        ckpt["layout"] = LAYOUT_VERSION - 1
+        del h5["checkpoint"]
+        write_checkpoint(h5.create_group("checkpoint"), ckpt, extra)
+    before = {p.name: p.read_bytes() for p in (tmp_path / "r").rglob("*") if p.is_file()}
+    res = cli("resume", tmp_path / "r", "--until", 0.4, "-q", "--no-summary")
+    assert res.returncode == 2, res.stderr
+    assert res.stderr.count("\n") == 1 and "Traceback" not in res.stderr
+    assert (f"checkpoint layout = {LAYOUT_VERSION - 1}" in res.stderr
+            and f"this evmd uses layout {LAYOUT_VERSION}" in res.stderr), res.stderr
+    assert {p.name: p.read_bytes() for p in (tmp_path / "r").rglob("*") if p.is_file()} == before
 
 
 def test_resume_of_complete_run_is_a_no_op(tmp_path):

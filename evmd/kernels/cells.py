@@ -124,7 +124,7 @@ def wrap(k, nc):
 
 
 @kernel(inline=True)
-def _prefetch_cells(pf, head, link, prm, xlo, xhi, xw, zlo, zhi, zw):
+def _prefetch_cells(pf, head, prm, xlo, xhi, xw, zlo, zhi, zw):
     for kz in range(zlo, zhi + 1):
         cz = wrap(kz, prm.ncz) if zw else kz
         for kx in range(xlo, xhi + 1):
@@ -134,7 +134,7 @@ def _prefetch_cells(pf, head, link, prm, xlo, xhi, xw, zlo, zhi, zw):
 
 
 @kernel(inline=True)
-def prefetch_disk(pf, pe, pi, link, i):
+def prefetch_disk(pf, pe, pi, i):
     """Start loading the three rows of disk i: an event handler reads them one after the
     other (pe to see the event, pi for the partner, then pf, which holds its link)."""
     prefetch_row(pe, i)
@@ -143,21 +143,21 @@ def prefetch_disk(pf, pe, pi, link, i):
 
 
 @kernel
-def prefetch_next_disk(pf, pe, pi, link, cal, i, skip):
+def prefetch_next_disk(pf, pe, pi, cal, i, skip):
     """Start loading the rows of the disk with the next event, while the event of i (at the
     calendar's root) is handled: the runner-up other than i's partner (calendar.runner_up
     with this skip), unless i's event schedules an earlier one."""
     nxt = calendar.runner_up(cal, i, skip, pi[i, PARTNER])
     if nxt >= 0:
-        prefetch_disk(pf, pe, pi, link, nxt)
+        prefetch_disk(pf, pe, pi, nxt)
 
 
 @kernel(inline=True)
-def prefetch_block(pf, pi, head, link, prm, i):
+def prefetch_block(pf, pi, head, prm, i):
     """Start loading the first disk of every cell of i's block (block_of), so that a scan of
     it later finds them in cache."""
     xlo, xhi, xw, zlo, zhi, zw = block_of(pi, prm, i)
-    _prefetch_cells(pf, head, link, prm, xlo, xhi, xw, zlo, zhi, zw)
+    _prefetch_cells(pf, head, prm, xlo, xhi, xw, zlo, zhi, zw)
 
 
 @kernel(inline=True)
@@ -173,7 +173,7 @@ def scan_block(pf, pi, head, link, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, best, 
     ri = pf[i, RADIUS]
     if prm.prefetch >= 2:
         # start the first disk of every cell loading before the scan walks the lists
-        _prefetch_cells(pf, head, link, prm, xlo, xhi, xw, zlo, zhi, zw)
+        _prefetch_cells(pf, head, prm, xlo, xhi, xw, zlo, zhi, zw)
     for kz in range(zlo, zhi + 1):
         cz = wrap(kz, prm.ncz) if zw else kz
         for kx in range(xlo, xhi + 1):

@@ -226,8 +226,8 @@ def advance(w, prm, rng, s_end, max_events, watch_events, max_event_rate):
     while True:
         i, s = calendar.top(cal)
         if prm.prefetch >= 1:
-            prefetch_disk(pf, pe, pi, link, i)
-            prefetch_next_disk(pf, pe, pi, link, cal, i, skip)
+            prefetch_disk(pf, pe, pi, i)
+            prefetch_next_disk(pf, pe, pi, cal, i, skip)
         if not (s < s_end):
             if math.isnan(s):
                 return ST_NAN, s, n_done
@@ -270,7 +270,7 @@ def advance(w, prm, rng, s_end, max_events, watch_events, max_event_rate):
         else:
             _force_kick(pf, pe, pi, link, force, counters, accum, prm, i, s)
         if prm.prefetch >= 2 and a >= 0 and b >= 0:
-            prefetch_block(pf, pi, head, link, prm, b)  # scanned after a's prediction
+            prefetch_block(pf, pi, head, prm, b)  # scanned after a's prediction
         for k in range(2):
             q = a if k == 0 else b
             if q >= 0:

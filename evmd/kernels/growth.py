@@ -273,8 +273,8 @@ def advance(w, gp, t_end, max_events, kinetic_max):
     while True:
         i, t = calendar.top(cal)
         if gp.prefetch >= 1:  # as in engine.advance
-            prefetch_disk(pf, pe, pi, link, i)
-            prefetch_next_disk(pf, pe, pi, link, cal, i, skip)
+            prefetch_disk(pf, pe, pi, i)
+            prefetch_next_disk(pf, pe, pi, cal, i, skip)
         if not (t < t_end):
             if math.isnan(t):
                 return ST_NAN, t, n_done

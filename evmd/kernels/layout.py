@@ -75,7 +75,7 @@ World = namedtuple(
     "World",
     [
         "pf",         # (N, NF) float64 per-particle state (positions, velocities, ...)
-        "pe",         # (N, NE) float64 per-particle event times
+        "pe",         # (N, NE) float64 per-particle event times and the mass
         "pi",         # (N, NI) int32 per-particle integers (64-byte rows)
         "cal",        # (4P,) float64 tournament tree, (time, winner) per node (calendar.py)
         "head",       # (ncx*ncz,) int64 first particle of each cell, -1 if empty
@@ -122,8 +122,10 @@ WORLD_DTYPES = {
     "accum": np.float64, "pairs": np.int64,
 }
 
-# World arrays a checkpoint does not store: views of the others (link_view)
-DERIVED_ARRAYS = ("link",)
+# World arrays a checkpoint does not store, with how to make each from the stored ones:
+# views of them, which must be views of the restored arrays (a copy would detach the cell
+# links and counters from pf)
+DERIVED_ARRAYS = {"link": lambda arrays: link_view(arrays["pf"])}
 
 # Scalars; all floats in simulation units (R_s = 1, m_s = 1, k_B T = 1).
 Params = namedtuple(
