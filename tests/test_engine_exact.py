@@ -165,6 +165,7 @@ def _random_small_system(rng, n, boundary, intruder, eta):
     # friction and dissipation small enough that 1000 events happen before motion dies out
     ("periodic", False, 20, 0.3, 0.99, 0.005),
     ("periodic", True, 20, 0.3, 1.0, 0.0),
+    ("periodic", True, 60, 0.1, 1.0, 0.0),  # the intruder's window leaves most cells out
     ("walls", True, 20, 0.3, 0.99, 0.002),
     ("periodic-x", False, 20, 0.4, 0.995, 0.0),
 ])
@@ -259,6 +260,41 @@ def test_small_periodic_box_has_no_missed_collisions():
         sim.run(until=400.0)
         assert sim.counters["collisions"] > 500
         assert rec.arrays()["min_gap"].min() > -1e-10
+
+
+# The intruder I at rest in the middle, a disk k that knocks it towards the path of a disk j
+# which, on its own, would pass I at an offset of 3.5 > sigma = 3. At the knock (t = 2) j is
+# outside I's window of cells (2 cells either side of I's cell, 2.07 wide); it enters the
+# window by its own crossings and meets I at t = 11.5, with no other event of I or j between.
+INTRUDER_WINDOW_CASE = {
+    "pos": [[30.5, 30.0], [45.0, 33.5], [30.5, 25.0]], "vel": [[0.0, 0.0], [-1.0, 0.0], [0.0, 1.0]],
+    "radii": [2.0, 1.0, 1.0], "masses": [4.0, 1.0, 1.0], "box": 60.0}
+
+
+def test_disk_entering_the_intruder_window_by_its_own_crossing_collides():
+    """Regression: a large particle scans its window of cells only at its own events and
+    crossings, and a disk's crossing scanned only the new strip of cells, so a disk that
+    entered the window by its own crossing passed through the intruder (force-free intruder
+    runs overlapped by up to 1% of sigma). Three bodies against the naive reference, which
+    has no cells: the same two collisions, the same final positions (to 1e-9: a few
+    collisions, no chaos to amplify round-off)."""
+    c = INTRUDER_WINDOW_CASE
+    st = make_state(c["pos"], c["vel"], c["radii"], c["masses"], c["box"], c["box"])
+    sim = make_sim(st)
+    # the case needs j outside I's window at the knock (t = 2, j at x = 43)
+    w = c["box"] / sim.derived.ncx
+    assert int(43.0 / w) - int(30.5 / w) > sim.derived.window_x
+    ref = NaiveSystem(c["pos"], c["vel"], c["radii"], c["masses"], c["box"], c["box"],
+                      True, True)
+    events = []
+    while ref.t + ref.next_event()[0] < 15.0:
+        events.append(ref.step()[1:])
+    ref.stream(15.0 - ref.t)
+    ref.wrap()
+    assert events == [("pair", 2, 0), ("pair", 1, 0)]
+    sim.run(until=15.0)
+    assert sim.counters["collisions"] == 2
+    np.testing.assert_allclose(sim.positions, ref.pos, rtol=0, atol=1e-9)
 
 
 def test_unreachable_packing_fraction_is_an_error():

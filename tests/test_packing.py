@@ -163,6 +163,33 @@ def test_growth_kernel_matches_naive_reference(boundary, lx, lz, n, seed):
     np.testing.assert_allclose(w.pf[:, L.UX:L.UZ + 1], ref.v, atol=1e-8)
 
 
+def test_growth_disk_entering_the_intruder_window_by_its_own_crossing_collides():
+    """Regression (as tests/test_engine_exact.py's intruder-window case, with growing
+    disks): a disk that enters the intruder's window of cells by its own crossing must test
+    the intruder itself. Kernel against the naive LS code, which has no cells: the same
+    collisions (the knock, then the disk meeting the knocked intruder) and positions to 1e-9."""
+    from tests.test_engine_exact import INTRUDER_WINDOW_CASE as c
+
+    radii, masses = np.array(c["radii"]), np.array(c["masses"])
+    large = radii > 1.25
+    box = Box(c["box"], c["box"], "periodic")
+    lam0, rate, t_end = 0.95, 0.002, 15.0
+    w, cells = packing._growth_world(np.array(c["pos"]), np.array(c["vel"]), radii, masses,
+                                     np.zeros(3, dtype=bool), large, box, 2.0 * (1 + 1e-7))
+    assert cells["winx"] == 2
+    gp = growth.GrowthParams(lam0=lam0, rate=rate, **cells)
+    growth.start(w, gp)
+    status, _, _ = growth.advance(w, gp, t_end, 10**6, np.inf)
+    assert status == L.ST_DONE
+    growth.synchronise(w, t_end)
+    ref = LSReference(c["pos"], c["vel"], radii, masses, box.lx, box.lz, True, True, lam0, rate)
+    ref.run(t_end)
+    assert ref.collisions == 2
+    assert int(w.counters[L.C_COLLISIONS]) == ref.collisions
+    d = packing._wrap_into_box(w.pf[:, :2], box) - ref.wrapped()
+    np.testing.assert_allclose(d, 0.0, atol=1e-9)
+
+
 def test_growth_conserves_momentum_periodic():
     """LS collisions conserve momentum (periodic box, no pinned disk): to round-off."""
     cfg = cfg_of(300, 0.6)

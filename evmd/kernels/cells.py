@@ -197,6 +197,17 @@ def scan_neighbours(pf, pi, head, link, large_ids, prm, i, s, best, bestj, pair_
     xlo, xhi, xw, zlo, zhi, zw = block_of(pi, prm, i)
     best, bestj = scan_block(pf, pi, head, link, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, best,
                              bestj, pair_delay)
+    return scan_large(pf, large_ids, prm, i, s, best, bestj, pair_delay)
+
+
+@kernel(inline=True)
+def scan_large(pf, large_ids, prm, i, s, best, bestj, pair_delay):
+    """Earliest contact of disk i with the large particles (not in the cell lists, so every
+    disk tests them directly), merged into (best, bestj); ``pair_delay`` as in scan_block.
+
+    Also called after a fluid disk's crossing: a large particle scans its window of cells
+    only at its own events and crossings, so a disk that enters that window by its own
+    crossing must test the large particle itself, or their contact is missed."""
     for j in large_ids:
         if j != i:
             d = pair_delay(pf, prm, j, s, pf[i, X], pf[i, Z], pf[i, UX], pf[i, UZ], pf[i, RADIUS])

@@ -23,7 +23,7 @@ from .boundaries import minimum_image, reflect
 from .cells import build as build_cells
 from .cells import (
     crossing_ds, move_to_neighbour, prefetch_block, prefetch_disk, prefetch_next_disk, scan_block,
-    scan_neighbours, strip_of,
+    scan_large, scan_neighbours, strip_of,
 )
 from .driving import apply_impulse, choose_partner
 from .dynamics import decay, event_s, pair_contact_ds, s_of_t, stream, t_of_s, wall_contact_ds
@@ -32,7 +32,7 @@ from .layout import (
     C_COLLISIONS, C_CROSSINGS, C_EVENTS, C_FORCE_KICKS, C_GUARDED, C_KICK_FALLBACK, C_KICKS,
     C_STALE, C_WALL, CELL, COLL_S, COUNT, CROSS_DIR, CROSS_S, F_FORCE_IMPULSE_X,
     F_FORCE_IMPULSE_Z, F_KICK_ENERGY, F_VIRIAL, F_WALL_IMPULSE, FORCE_S, FORCE_T,
-    KICK_S, KICK_T, LAST_COLL, MASS, NO_PARTNER, PARTNER, PCOUNT, RADIUS,
+    KICK_S, KICK_T, LARGE, LAST_COLL, MASS, NO_PARTNER, PARTNER, PCOUNT, RADIUS,
     SCLOCK, SPECIES, ST_BUDGET, ST_DONE, ST_NAN, ST_WATCHDOG, UX, UZ, WALL_XHI, WALL_XLO,
     WALL_ZHI, WALL_ZLO, X, Z,
 )
@@ -113,15 +113,20 @@ def predict(pf, pe, pi, cal, head, link, large_ids, prm, i, s):
 
 
 @kernel(inline=True)
-def _predict_after_crossing(pf, pe, pi, cal, head, link, prm, i, s, d):
-    """After i moved one cell in direction d, scan only the strip that became adjacent; the
-    stored collision (valid or stale) stays unless a new one comes earlier."""
+def _predict_after_crossing(pf, pe, pi, cal, head, link, large_ids, prm, i, s, d):
+    """After i moved one cell in direction d, scan only the strip that became adjacent (and,
+    for a fluid disk, the large particles: it may have entered one's window); the stored
+    collision (valid or stale) stays unless a new one comes earlier."""
     xlo, xhi, xw, zlo, zhi, zw = strip_of(pi, prm, i, d)
+    best = INF
+    bestj = NO_PARTNER
     if xlo <= xhi and zlo <= zhi:
-        best, bestj = scan_block(pf, pi, head, link, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, INF,
-                                 NO_PARTNER, _pair_ds)
-        if event_s(s, best, prm.gamma) < pe[i, COLL_S]:
-            _store_collision(pe, pi, link, prm, i, s, best, bestj)
+        best, bestj = scan_block(pf, pi, head, link, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, best,
+                                 bestj, _pair_ds)
+    if pi[i, LARGE] == 0:
+        best, bestj = scan_large(pf, large_ids, prm, i, s, best, bestj, _pair_ds)
+    if event_s(s, best, prm.gamma) < pe[i, COLL_S]:
+        _store_collision(pe, pi, link, prm, i, s, best, bestj)
     _store_crossing(pf, pe, pi, prm, i, s)
     _set_key(pe, cal, i)
 
@@ -168,12 +173,12 @@ def _wall_collision(pf, pe, pi, link, counters, accum, prm, i, code, s):
 
 
 @kernel
-def _crossing(pf, pe, pi, cal, head, link, counters, prm, i, s):
+def _crossing(pf, pe, pi, cal, head, link, large_ids, counters, prm, i, s):
     stream(pf, i, s)
     d = pi[i, CROSS_DIR]
     move_to_neighbour(pf, pi, head, link, prm, i, d)
     counters[C_CROSSINGS] += 1
-    _predict_after_crossing(pf, pe, pi, cal, head, link, prm, i, s, d)
+    _predict_after_crossing(pf, pe, pi, cal, head, link, large_ids, prm, i, s, d)
 
 
 @kernel
@@ -263,7 +268,7 @@ def advance(w, prm, rng, s_end, max_events, watch_events, max_event_rate):
             else:
                 _wall_collision(pf, pe, pi, link, counters, accum, prm, i, j, s)
         elif s == pe[i, CROSS_S]:
-            _crossing(pf, pe, pi, cal, head, link, counters, prm, i, s)
+            _crossing(pf, pe, pi, cal, head, link, large_ids, counters, prm, i, s)
             a = -1
         elif s == pe[i, KICK_S]:
             b = _kick(pf, pe, pi, head, link, large_ids, counters, accum, prm, i, s, rng)

@@ -31,13 +31,13 @@ from . import calendar
 from .boundaries import minimum_image
 from .cells import build as build_cells
 from .cells import (
-    crossing_ds, move_to_neighbour, prefetch_disk, prefetch_next_disk, scan_block, scan_neighbours,
-    strip_of,
+    crossing_ds, move_to_neighbour, prefetch_disk, prefetch_next_disk, scan_block, scan_large,
+    scan_neighbours, strip_of,
 )
 from .dynamics import position_at, stream
 from .layout import (
     C_COLLISIONS, C_CROSSINGS, C_EVENTS, C_STALE, C_WALL, CELL, COLL_S, COUNT, CROSS_DIR,
-    CROSS_S, INV_MASS, MASS, NO_PARTNER, PARTNER, PCOUNT, RADIUS, SCLOCK, ST_BUDGET,
+    CROSS_S, INV_MASS, LARGE, MASS, NO_PARTNER, PARTNER, PCOUNT, RADIUS, SCLOCK, ST_BUDGET,
     ST_DONE, ST_NAN, UX, UZ, WALL_XHI, WALL_XLO, WALL_ZHI, WALL_ZLO, X, Z,
 )
 from ._jit import kernel, prefetch_row
@@ -171,20 +171,25 @@ def predict(pf, pe, pi, cal, head, link, large_ids, gp, i, t):
 
 
 @kernel
-def _predict_after_crossing(pf, pe, pi, cal, head, link, gp, i, t, d):
-    """Scan only the strip of cells that became adjacent; keep the stored collision unless
-    the strip holds an earlier one."""
+def _predict_after_crossing(pf, pe, pi, cal, head, link, large_ids, gp, i, t, d):
+    """Scan only the strip of cells that became adjacent (and, for a fluid disk, the large
+    particles: it may have entered one's window, cells.scan_large); keep the stored
+    collision unless the strip holds an earlier one."""
     xlo, xhi, xw, zlo, zhi, zw = strip_of(pi, gp, i, d)
     best = pe[i, COLL_S] - t
     bestj = pi[i, PARTNER]
     pcount = pi[i, PCOUNT]
+    best2 = INF
+    bestj2 = NO_PARTNER
     if xlo <= xhi and zlo <= zhi:
-        best2, bestj2 = scan_block(pf, pi, head, link, gp, i, t, xlo, xhi, xw, zlo, zhi, zw, INF,
-                                    NO_PARTNER, _pair_dt)
-        if best2 < best:
-            best = best2
-            bestj = bestj2
-            pcount = link[bestj, COUNT]
+        best2, bestj2 = scan_block(pf, pi, head, link, gp, i, t, xlo, xhi, xw, zlo, zhi, zw,
+                                   best2, bestj2, _pair_dt)
+    if pi[i, LARGE] == 0:
+        best2, bestj2 = scan_large(pf, large_ids, gp, i, t, best2, bestj2, _pair_dt)
+    if best2 < best:
+        best = best2
+        bestj = bestj2
+        pcount = link[bestj, COUNT]
     pe[i, COLL_S] = t + best
     pi[i, PARTNER] = bestj
     pi[i, PCOUNT] = pcount
@@ -306,7 +311,7 @@ def advance(w, gp, t_end, max_events, kinetic_max):
             d = pi[i, CROSS_DIR]
             move_to_neighbour(pf, pi, head, link, gp, i, d)
             counters[C_CROSSINGS] += 1
-            _predict_after_crossing(pf, pe, pi, cal, head, link, gp, i, t, d)
+            _predict_after_crossing(pf, pe, pi, cal, head, link, large_ids, gp, i, t, d)
             a = -1
         if a >= 0:
             predict(pf, pe, pi, cal, head, link, large_ids, gp, a, t)
