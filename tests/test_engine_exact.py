@@ -297,6 +297,25 @@ def test_disk_entering_the_intruder_window_by_its_own_crossing_collides():
     np.testing.assert_allclose(sim.positions, ref.pos, rtol=0, atol=1e-9)
 
 
+def test_force_free_intruder_in_a_dilute_fluid_is_never_overlapped():
+    """Regression for the intruder-window case above in a many-body run: a force-free
+    intruder among 2000 elastic disks at eta = 0.05, where disks fly far between collisions
+    (the gap showed as min_gap -0.0036 at t = 30 before the fix). The smallest gap over all
+    pairs, intruder included (measure.min_gap), sampled every 0.05 (an overlap lasts ~1)."""
+    from evmd import ObservableRecorder
+
+    cfg = {"system": {"n": 2000, "packing_fraction": 0.05, "boundary": "periodic"},
+           "dynamics": {"restitution": 1.0, "friction": 0.0}, "driving": {"kind": "none"},
+           "intruder": {"enabled": True, "force": 0.0}, "run": {"duration": 60.0, "seed": 1}}
+    from evmd import Config
+
+    sim = Simulation(Config.from_dict(cfg), seed=1)
+    rec = sim.add_operation(ObservableRecorder(0.05))
+    sim.run(until=60.0)
+    assert sim.counters["collisions"] > 2000
+    assert rec.arrays()["min_gap"].min() > -1e-10
+
+
 def test_unreachable_packing_fraction_is_an_error():
     with pytest.raises(ConfigError, match="packing_fraction"):
         Simulation({"system": {"n": 100, "packing_fraction": 0.88}})
