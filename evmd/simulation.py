@@ -118,14 +118,21 @@ def derive(cfg: Config, state: State) -> Derived:
     reach = float(state.radii.max()) + r_fluid
     winx = max(1, math.ceil(reach / (box.lx / ncx))) if large.any() else 1
     winz = max(1, math.ceil(reach / (box.lz / ncz))) if large.any() else 1
+    n_large = int(large.sum())
+    r_large = float(state.radii[large].max()) if n_large else 0.0
     for axis, nc, win, length, periodic in (("x", ncx, winx, box.lx, box.periodic_x),
                                             ("z", ncz, winz, box.lz, box.periodic_z)):
         # Periodic axes need 2 win + 2 cells: then every pair that can touch before one of
         # them leaves its cell is nearer than L/2 in its touching image, so the minimum image
         # at prediction time is the colliding one and a crossing only brings in new cells.
+        # Two large particles test each other directly at their events and crossings: the
+        # same holds for them with their contact distance 2 R_large in place of the window.
+        what = "the intruder's window" if win > 1 else "disks"
+        if n_large >= 2 and math.ceil(2 * r_large / (length / nc)) > win:
+            win = math.ceil(2 * r_large / (length / nc))
+            what = "two large particles"
         need = 2 * win + 2 if periodic else 1
         if nc < need:
-            what = "the intruder's window" if win > 1 else "disks"
             raise ConfigError(
                 f"box length L{axis} = {length:.4g} holds {nc} cell(s) of width >= {w_min:.4g}; "
                 f"a periodic axis needs at least {need} for {what} (2 x {win} + 2 cells, so "

@@ -238,6 +238,14 @@ def test_too_few_cells_is_an_error():
     Simulation({"system": {"n": 8, "packing_fraction": 0.3}})  # 4 x 4 cells: allowed
     with pytest.raises(ConfigError, match="at least 6 for the intruder"):
         Simulation({"system": {"n": 8, "packing_fraction": 0.3}, "intruder": {"enabled": True}})
+    # two large particles (R = 5, 24-wide box of 11 cells): one is allowed (window 3, 8
+    # cells), two need their contact distance 10 in cells: ceil(10 / 2.18) = 5, 12 cells
+    pos = [[5.0, 5.0], [17.0, 17.0], [5.0, 17.0]]
+    one = make_state(pos, np.zeros((3, 2)), [5.0, 1.0, 1.0], [25.0, 1.0, 1.0], 24.0, 24.0)
+    assert make_sim(one).derived.window_x == 3
+    two = make_state(pos, np.zeros((3, 2)), [5.0, 5.0, 1.0], [25.0, 25.0, 1.0], 24.0, 24.0)
+    with pytest.raises(ConfigError, match="at least 12 for two large particles"):
+        make_sim(two)
 
 
 def test_small_periodic_box_has_no_missed_collisions():
@@ -295,6 +303,25 @@ def test_disk_entering_the_intruder_window_by_its_own_crossing_collides():
     sim.run(until=15.0)
     assert sim.counters["collisions"] == 2
     np.testing.assert_allclose(sim.positions, ref.pos, rtol=0, atol=1e-9)
+
+
+def test_two_large_particles_meet_through_the_periodic_edge():
+    """Regression (found by an audit): two large particles never meet through the cells, and
+    a large particle's crossing tested only fluid disks, so two that recede in the minimum
+    image of their last test and approach through the periodic edge passed through each
+    other (min_gap -1.0). Closed form: A at x = 5 moving -1, B at rest at x = 23, a 40-wide
+    box: they touch through the edge when 40 - 18 - t = 4, at t = 18, and (equal masses,
+    elastic, head-on) exchange velocities; at t = 30 A is at 5 - 18 = -13 = 27 and B at
+    23 - 12 = 11."""
+    pos = [[5.0, 20.0], [23.0, 20.0], [20.0, 5.0]]  # the third disk only fills the lists
+    st = make_state(pos, [[-1.0, 0.0], [0.0, 0.0], [0.0, 0.0]], [2.0, 2.0, 1.0],
+                    [4.0, 4.0, 1.0], 40.0, 40.0)
+    sim = make_sim(st)
+    assert len(sim.w.large_ids) == 2
+    sim.run(until=30.0)
+    assert sim.counters["collisions"] == 1
+    np.testing.assert_allclose(sim.positions, [[27.0, 20.0], [11.0, 20.0], [20.0, 5.0]],
+                               rtol=0, atol=1e-9)
 
 
 def test_force_free_intruder_in_a_dilute_fluid_is_never_overlapped():

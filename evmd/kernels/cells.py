@@ -205,9 +205,11 @@ def scan_large(pf, large_ids, prm, i, s, best, bestj, pair_delay):
     """Earliest contact of disk i with the large particles (not in the cell lists, so every
     disk tests them directly), merged into (best, bestj); ``pair_delay`` as in scan_block.
 
-    Also called after a fluid disk's crossing: a large particle scans its window of cells
-    only at its own events and crossings, so a disk that enters that window by its own
-    crossing must test the large particle itself, or their contact is missed."""
+    Also called after every crossing: a large particle scans its window of cells only at
+    its own events and crossings, so a disk that enters that window by its own crossing
+    must test the large particle itself, or their contact is missed; and two large
+    particles, which never meet through the cells, may come nearer through a periodic edge
+    than in the minimum image of their last test."""
     for j in large_ids:
         if j != i:
             d = pair_delay(pf, prm, j, s, pf[i, X], pf[i, Z], pf[i, UX], pf[i, UZ], pf[i, RADIUS])

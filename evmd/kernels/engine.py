@@ -32,7 +32,7 @@ from .layout import (
     C_COLLISIONS, C_CROSSINGS, C_EVENTS, C_FORCE_KICKS, C_GUARDED, C_KICK_FALLBACK, C_KICKS,
     C_STALE, C_WALL, CELL, COLL_S, COUNT, CROSS_DIR, CROSS_S, F_FORCE_IMPULSE_X,
     F_FORCE_IMPULSE_Z, F_KICK_ENERGY, F_VIRIAL, F_WALL_IMPULSE, FORCE_S, FORCE_T,
-    KICK_S, KICK_T, LARGE, LAST_COLL, MASS, NO_PARTNER, PARTNER, PCOUNT, RADIUS,
+    KICK_S, KICK_T, LAST_COLL, MASS, NO_PARTNER, PARTNER, PCOUNT, RADIUS,
     SCLOCK, SPECIES, ST_BUDGET, ST_DONE, ST_NAN, ST_WATCHDOG, UX, UZ, WALL_XHI, WALL_XLO,
     WALL_ZHI, WALL_ZLO, X, Z,
 )
@@ -114,17 +114,17 @@ def predict(pf, pe, pi, cal, head, link, large_ids, prm, i, s):
 
 @kernel(inline=True)
 def _predict_after_crossing(pf, pe, pi, cal, head, link, large_ids, prm, i, s, d):
-    """After i moved one cell in direction d, scan only the strip that became adjacent (and,
-    for a fluid disk, the large particles: it may have entered one's window); the stored
-    collision (valid or stale) stays unless a new one comes earlier."""
+    """After i moved one cell in direction d, scan only the strip that became adjacent, and
+    the large particles (cells.scan_large: i may have entered one's window, or, itself
+    large, come nearer to another through a periodic edge); the stored collision (valid or
+    stale) stays unless a new one comes earlier."""
     xlo, xhi, xw, zlo, zhi, zw = strip_of(pi, prm, i, d)
     best = INF
     bestj = NO_PARTNER
     if xlo <= xhi and zlo <= zhi:
         best, bestj = scan_block(pf, pi, head, link, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, best,
                                  bestj, _pair_ds)
-    if pi[i, LARGE] == 0:
-        best, bestj = scan_large(pf, large_ids, prm, i, s, best, bestj, _pair_ds)
+    best, bestj = scan_large(pf, large_ids, prm, i, s, best, bestj, _pair_ds)
     if event_s(s, best, prm.gamma) < pe[i, COLL_S]:
         _store_collision(pe, pi, link, prm, i, s, best, bestj)
     _store_crossing(pf, pe, pi, prm, i, s)

@@ -37,7 +37,7 @@ from .cells import (
 from .dynamics import position_at, stream
 from .layout import (
     C_COLLISIONS, C_CROSSINGS, C_EVENTS, C_STALE, C_WALL, CELL, COLL_S, COUNT, CROSS_DIR,
-    CROSS_S, INV_MASS, LARGE, MASS, NO_PARTNER, PARTNER, PCOUNT, RADIUS, SCLOCK, ST_BUDGET,
+    CROSS_S, INV_MASS, MASS, NO_PARTNER, PARTNER, PCOUNT, RADIUS, SCLOCK, ST_BUDGET,
     ST_DONE, ST_NAN, UX, UZ, WALL_XHI, WALL_XLO, WALL_ZHI, WALL_ZLO, X, Z,
 )
 from ._jit import kernel, prefetch_row
@@ -172,9 +172,8 @@ def predict(pf, pe, pi, cal, head, link, large_ids, gp, i, t):
 
 @kernel
 def _predict_after_crossing(pf, pe, pi, cal, head, link, large_ids, gp, i, t, d):
-    """Scan only the strip of cells that became adjacent (and, for a fluid disk, the large
-    particles: it may have entered one's window, cells.scan_large); keep the stored
-    collision unless the strip holds an earlier one."""
+    """Scan only the strip of cells that became adjacent, and the large particles
+    (cells.scan_large); keep the stored collision unless they hold an earlier one."""
     xlo, xhi, xw, zlo, zhi, zw = strip_of(pi, gp, i, d)
     best = pe[i, COLL_S] - t
     bestj = pi[i, PARTNER]
@@ -184,8 +183,7 @@ def _predict_after_crossing(pf, pe, pi, cal, head, link, large_ids, gp, i, t, d)
     if xlo <= xhi and zlo <= zhi:
         best2, bestj2 = scan_block(pf, pi, head, link, gp, i, t, xlo, xhi, xw, zlo, zhi, zw,
                                    best2, bestj2, _pair_dt)
-    if pi[i, LARGE] == 0:
-        best2, bestj2 = scan_large(pf, large_ids, gp, i, t, best2, bestj2, _pair_dt)
+    best2, bestj2 = scan_large(pf, large_ids, gp, i, t, best2, bestj2, _pair_dt)
     if best2 < best:
         best = best2
         bestj = bestj2
