@@ -52,6 +52,15 @@ class LSReference:
     def lam(self, t=None):
         return self.lam0 + self.rate * (self.t if t is None else t)
 
+    def _min_image(self, d):
+        """Separation reduced to the minimum image (positions are never wrapped, so after a
+        long drift the raw difference can be several box lengths)."""
+        d = d.copy()
+        for a in range(2):
+            if self.per[a]:
+                d[a] -= self.L[a] * np.round(d[a] / self.L[a])
+        return d
+
     def _images(self):
         ks = [(-1, 0, 1) if self.per[0] else (0,), (-1, 0, 1) if self.per[1] else (0,)]
         return [np.array([a * self.L[0], b * self.L[1]]) for a in ks[0] for b in ks[1]]
@@ -63,7 +72,9 @@ class LSReference:
         for i in range(n):
             for j in range(i + 1, n):
                 sig = self.R[i] + self.R[j]
+                d0 = self._min_image(self.r[i] - self.r[j])
                 for img in self._images():
+                    img = d0 - (self.r[i] - self.r[j]) + img  # shift to this image of d0
                     t = _pair_time(self.r[i] - self.r[j] + img, self.v[i] - self.v[j],
                                    sig * lam, sig * self.rate)
                     if t < best[0]:

@@ -49,22 +49,36 @@ class NaiveSystem:
                 d[..., a] -= self.L[a] * np.round(d[..., a] / self.L[a])
         return d
 
-    def next_event(self):
-        """(delay t, kind, i, j): kind "pair" or "wall" (j = axis), from the current state."""
+    def _pair_s(self, images):
+        """Earliest contact s of every pair (i > j), over the periodic images -images..images
+        of the current minimum-image separation: the touching image need not be the minimum
+        image now (a pair receding in it may approach through an edge)."""
         n = len(self.r)
-        d = self._separations()
+        d0 = self._separations()
         dv = self.vel[:, None, :] - self.vel[None, :, :]
-        b = np.einsum("ijk,ijk->ij", d, dv)
-        c = np.einsum("ijk,ijk->ij", d, d) - (self.r[:, None] + self.r[None, :]) ** 2
         a = np.einsum("ijk,ijk->ij", dv, dv)
-        disc = b * b - a * c
-        with np.errstate(divide="ignore", invalid="ignore"):
-            s = np.where((b < 0) & (disc > 0), (-b - np.sqrt(np.maximum(disc, 0))) / a, np.inf)
-        s[np.triu_indices(n)] = np.inf  # each pair once (i > j)
-        s = np.where(np.isfinite(s) & (s < 0), 0.0, s)
-        k = np.argmin(s)
-        i, j = np.unravel_index(k, s.shape)
-        best = (s[i, j], "pair", int(i), int(j))
+        sig2 = (self.r[:, None] + self.r[None, :]) ** 2
+        best = np.full((n, n), np.inf)
+        kx = range(-images, images + 1) if self.periodic[0] else (0,)
+        kz = range(-images, images + 1) if self.periodic[1] else (0,)
+        for ix in kx:
+            for iz in kz:
+                d = d0 + np.array([ix * self.L[0], iz * self.L[1]])
+                b = np.einsum("ijk,ijk->ij", d, dv)
+                c = np.einsum("ijk,ijk->ij", d, d) - sig2
+                disc = b * b - a * c
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    s = np.where((b < 0) & (disc > 0), (-b - np.sqrt(np.maximum(disc, 0))) / a,
+                                 np.inf)
+                best = np.minimum(best, np.where(np.isfinite(s) & (s < 0), 0.0, s))
+        best[np.triu_indices(n)] = np.inf  # each pair once (i > j)
+        return best, float(np.sqrt(a.max())) if n > 1 else 0.0
+
+    def next_event(self, max_images=64):
+        """(delay t, kind, i, j): kind "pair" or "wall" (j = axis), from the current state.
+        Pairs are solved in enough periodic images to cover their relative travel up to the
+        event found (grown until it does, at most ``max_images``)."""
+        best = (np.inf, "pair", 0, 0)
         for axis in range(2):
             if self.periodic[axis]:
                 continue
@@ -77,6 +91,23 @@ class NaiveSystem:
             q = int(np.argmin(sw))
             if sw[q] < best[0]:
                 best = (sw[q], "wall", q, axis)
+        images = 1
+        while True:
+            s, vmax = self._pair_s(images)
+            k = int(np.argmin(s))
+            horizon = min(s.flat[k], best[0], 1.0 / self.gamma if self.gamma > 0 else np.inf)
+            if not self.periodic.any() or images >= max_images:
+                break
+            if not np.isfinite(horizon):  # nothing in these images: look further
+                images = min(2 * images, max_images)
+                continue
+            need = int(np.ceil(vmax * horizon / self.L[self.periodic].min())) + 1
+            if need <= images:
+                break
+            images = min(need, max_images)
+        i, j = np.unravel_index(k, s.shape)
+        if s[i, j] <= best[0]:
+            best = (s[i, j], "pair", int(i), int(j))
         s_ev, kind, i, j = best
         return flight_t(s_ev, self.gamma), kind, i, j
 

@@ -320,8 +320,14 @@ def test_two_large_particles_meet_through_the_periodic_edge():
     assert len(sim.w.large_ids) == 2
     sim.run(until=30.0)
     assert sim.counters["collisions"] == 1
-    np.testing.assert_allclose(sim.positions, [[27.0, 20.0], [11.0, 20.0], [20.0, 5.0]],
-                               rtol=0, atol=1e-9)
+    want = [[27.0, 20.0], [11.0, 20.0], [20.0, 5.0]]
+    np.testing.assert_allclose(sim.positions, want, rtol=0, atol=1e-9)
+    # the naive reference must see it too (it solves pairs in several periodic images)
+    ref = NaiveSystem(st.positions, st.velocities, st.radii, st.masses, 40.0, 40.0, True, True)
+    assert ref.step() == (18.0, "pair", 1, 0)
+    ref.stream(12.0)
+    ref.wrap()
+    np.testing.assert_allclose(ref.pos, want, rtol=0, atol=1e-9)
 
 
 def test_force_free_intruder_in_a_dilute_fluid_is_never_overlapped():
