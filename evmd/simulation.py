@@ -351,10 +351,13 @@ class Simulation:
         out["force_impulse_x"] = float(a[L.F_FORCE_IMPULSE_X])
         out["force_impulse_z"] = float(a[L.F_FORCE_IMPULSE_Z])
         out["kick_energy"] = float(a[L.F_KICK_ENERGY])
+        # per species pair: every pair the system can have, zero counts included, so that the
+        # keys do not change during a run
         pc = self.w.pairs
+        count = np.bincount(self.w.pi[:, L.SPECIES], minlength=L.N_SPECIES)
         for x in range(L.N_SPECIES):
             for y in range(x, L.N_SPECIES):
-                if pc[x, y]:
+                if count[x] >= 1 + (x == y) and count[y] >= 1:
                     out[f"collisions_{_SP[x]}_{_SP[y]}"] = int(pc[x, y])
         return out
 

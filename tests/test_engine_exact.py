@@ -475,3 +475,16 @@ def test_time_reversal_through_a_state_set_by_an_operation():
     np.testing.assert_allclose(sim.positions + sim.image * L,
                                start.positions + start.image * L, rtol=0, atol=1e-7)
     np.testing.assert_allclose(sim.velocities, -start.velocities, rtol=0, atol=1e-7)
+
+
+def test_counter_keys_do_not_change_during_a_run():
+    """Simulation.counters has the same keys before and after a run (per-pair collision counts
+    of every pair of species the system holds, zero included): code that takes differences of
+    two readings, such as benchmarks/bench_engine.py, failed on the first intruder collision."""
+    sim = Simulation({"system": {"n": 200, "packing_fraction": 0.3},
+                      "intruder": {"enabled": True, "force": 0.0}})
+    before = sim.counters
+    assert before["collisions_small_intruder"] == 0 and "collisions_intruder_intruder" not in before
+    sim.run(until=20.0)
+    after = sim.counters
+    assert after.keys() == before.keys() and after["collisions_small_intruder"] > 0
