@@ -196,23 +196,18 @@ def _growth_world(pos, vel, radii, masses, pinned, large, box, w_min):
     n = len(radii)
     ncx = _cells_along(box.lx, w_min)
     ncz = _cells_along(box.lz, w_min)
-    r_fluid = float(radii[~large].max()) if (~large).any() else 0.0
-    reach = float(radii.max()) + r_fluid
-    win = [int(math.ceil(reach / (box.lx / ncx))), int(math.ceil(reach / (box.lz / ncz)))]
-    r_large = float(radii[large].max()) if large.any() else 0.0
-    for axis, nc, length, periodic, wl in (("x", ncx, box.lx, box.periodic_x, win[0]),
-                                           ("z", ncz, box.lz, box.periodic_z, win[1])):
-        # on a periodic axis every scanned neighbour must be nearer than L/2, or the minimum
-        # image can flip between predictions: 4 cells, and 2 win + 2 for a large particle
-        # (two large particles test each other directly: their contact distance in cells)
-        if large.sum() >= 2:
-            wl = max(wl, int(math.ceil(2 * r_large / (length / nc))))
-        need = max(4, 2 * wl + 2) if large.any() else 4
-        if nc < (need if periodic else 1):
+    from .simulation import _window_and_cells_needed  # the engine's rule, one place
+
+    win = []
+    for axis, nc, length, periodic in (("x", ncx, box.lx, box.periodic_x),
+                                       ("z", ncz, box.lz, box.periodic_z)):
+        w, need, what = _window_and_cells_needed(radii, large, length / nc)
+        win.append(w)
+        if periodic and nc < need:
             raise ConfigError(
                 f"box length L{axis} = {length:.4g} holds {nc} cell(s) of width >= {w_min:.4g}; "
-                f"the compression needs at least {need} on a periodic axis (increase system.n "
-                f"or change system.aspect_ratio)")
+                f"the compression needs at least {need} on a periodic axis for {what} "
+                f"(increase system.n or change system.aspect_ratio)")
     pf = L.rows(n, L.NF, np.float64)
     pf[:, L.X:L.Z + 1] = pos
     pf[:, L.UX:L.UZ + 1] = vel

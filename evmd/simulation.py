@@ -113,31 +113,20 @@ def derive(cfg: Config, state: State) -> Derived:
     box = state.box
     ncx = _cells_along(box.lx, w_min)
     ncz = _cells_along(box.lz, w_min)
-    # a large particle (the intruder) scans win cells either side of its own
     large = state.species == INTRUDER
-    reach = float(state.radii.max()) + r_fluid
-    winx = max(1, math.ceil(reach / (box.lx / ncx))) if large.any() else 1
-    winz = max(1, math.ceil(reach / (box.lz / ncz))) if large.any() else 1
-    n_large = int(large.sum())
-    r_large = float(state.radii[large].max()) if n_large else 0.0
-    for axis, nc, win, length, periodic in (("x", ncx, winx, box.lx, box.periodic_x),
-                                            ("z", ncz, winz, box.lz, box.periodic_z)):
-        # Periodic axes need 2 win + 2 cells: then every pair that can touch before one of
-        # them leaves its cell is nearer than L/2 in its touching image, so the minimum image
-        # at prediction time is the colliding one and a crossing only brings in new cells.
-        # Two large particles test each other directly at their events and crossings: the
-        # same holds for them with their contact distance 2 R_large in place of the window.
-        what = "the intruder's window" if win > 1 else "disks"
-        if n_large >= 2 and math.ceil(2 * r_large / (length / nc)) > win:
-            win = math.ceil(2 * r_large / (length / nc))
-            what = "two large particles"
-        need = 2 * win + 2 if periodic else 1
-        if nc < need:
+    windows = []
+    for axis, nc, length, periodic in (("x", ncx, box.lx, box.periodic_x),
+                                       ("z", ncz, box.lz, box.periodic_z)):
+        win, need, what = _window_and_cells_needed(state.radii, large, length / nc)
+        windows.append(win)
+        if periodic and nc < need:
             raise ConfigError(
                 f"box length L{axis} = {length:.4g} holds {nc} cell(s) of width >= {w_min:.4g}; "
-                f"a periodic axis needs at least {need} for {what} (2 x {win} + 2 cells, so "
-                f"that the minimum image of every pair that can touch is unambiguous); "
-                f"increase system.n or change system.aspect_ratio/cell_size")
+                f"a periodic axis needs at least {need} for {what} ({need} = 2 x "
+                f"{(need - 2) // 2} + 2 cells, so that the minimum image of every pair that can "
+                f"touch is unambiguous); increase system.n or change "
+                f"system.aspect_ratio/cell_size")
+    winx, winz = windows
     n = state.n
     v_th = math.sqrt(cfg.driving.temperature / masses.min())
     rate = n * (omega / 2 + f_dr * (kind != "none") + 4.0 * v_th / w_min)
@@ -145,6 +134,27 @@ def derive(cfg: Config, state: State) -> Derived:
         rate += 1.0 / force_dt
     return Derived(box.lx, box.lz, n, eta, omega, m_eff, kind, f_dr if kind != "none" else 0.0,
                    p_dr, force_dt, ncx, ncz, box.lx / ncx, box.lz / ncz, winx, winz, rate)
+
+
+def _window_and_cells_needed(radii, large, width):
+    """For one axis of cells ``width`` [R_s] wide: (the window, in cells either side, that a
+    large particle scans; the cells a periodic axis needs; what sets that number).
+
+    A periodic axis needs 2 w + 2 cells: then every pair that can touch before one of them
+    leaves its cell is nearer than L/2 in its touching image, so the minimum image at
+    prediction time is the colliding one and a crossing only brings in new cells. w is 1 for
+    disks, the window for a large particle (the intruder), and for two large particles,
+    which test each other directly at their events and crossings, their contact distance in
+    cells. The engine and the LS growth loop share this rule."""
+    fluid = ~large
+    if not large.any():
+        return 1, 4, "disks"
+    r_fluid = float(radii[fluid].max()) if fluid.any() else float(radii.max())
+    win = max(1, math.ceil((float(radii.max()) + r_fluid) / width))
+    w, what = win, ("the intruder's window" if win > 1 else "disks")
+    if large.sum() >= 2 and math.ceil(2 * float(radii[large].max()) / width) > w:
+        w, what = math.ceil(2 * float(radii[large].max()) / width), "two large particles"
+    return win, 2 * w + 2, what
 
 
 def _cells_along(length, w_min):
