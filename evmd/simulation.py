@@ -146,14 +146,15 @@ def _window_and_cells_needed(radii, large, width):
     disks, the window for a large particle (the intruder), and for two large particles,
     which test each other directly at their events and crossings, their contact distance in
     cells. The engine and the LS growth loop share this rule."""
-    fluid = ~large
     if not large.any():
         return 1, 4, "disks"
-    r_fluid = float(radii[fluid].max()) if fluid.any() else float(radii.max())
+    r_fluid = float(radii[~large].max()) if (~large).any() else float(radii.max())
     win = max(1, math.ceil((float(radii.max()) + r_fluid) / width))
     w, what = win, ("the intruder's window" if win > 1 else "disks")
-    if large.sum() >= 2 and math.ceil(2 * float(radii[large].max()) / width) > w:
-        w, what = math.ceil(2 * float(radii[large].max()) / width), "two large particles"
+    if large.sum() >= 2:
+        w_pair = math.ceil(2 * float(radii[large].max()) / width)
+        if w_pair > w:
+            w, what = w_pair, "two large particles"
     return win, 2 * w + 2, what
 
 

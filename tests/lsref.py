@@ -72,9 +72,10 @@ class LSReference:
         for i in range(n):
             for j in range(i + 1, n):
                 sig = self.R[i] + self.R[j]
-                d0 = self._min_image(self.r[i] - self.r[j])
+                # images around the minimum image (run() stores the image it collided in)
+                to_min = self._min_image(self.r[i] - self.r[j]) - (self.r[i] - self.r[j])
                 for img in self._images():
-                    img = d0 - (self.r[i] - self.r[j]) + img  # shift to this image of d0
+                    img = img + to_min
                     t = _pair_time(self.r[i] - self.r[j] + img, self.v[i] - self.v[j],
                                    sig * lam, sig * self.rate)
                     if t < best[0]:

@@ -282,8 +282,8 @@ INTRUDER_WINDOW_CASE = {
 def test_disk_entering_the_intruder_window_by_its_own_crossing_collides():
     """Regression: a large particle scans its window of cells only at its own events and
     crossings, and a disk's crossing scanned only the new strip of cells, so a disk that
-    entered the window by its own crossing passed through the intruder (force-free intruder
-    runs overlapped by up to 1% of sigma). Three bodies against the naive reference, which
+    entered the window by its own crossing passed through the intruder (min_gap down to
+    -0.77 in the many-body test below). Three bodies against the naive reference, which
     has no cells: the same two collisions, the same final positions (to 1e-9: a few
     collisions, no chaos to amplify round-off)."""
     c = INTRUDER_WINDOW_CASE
@@ -333,16 +333,15 @@ def test_two_large_particles_meet_through_the_periodic_edge():
 def test_force_free_intruder_in_a_dilute_fluid_is_never_overlapped():
     """Regression for the intruder-window case above in a many-body run: a force-free
     intruder among 2000 elastic disks at eta = 0.05, where disks fly far between collisions
-    (the gap showed as min_gap -0.0036 at t = 30 before the fix). The smallest gap over all
-    pairs, intruder included (measure.min_gap), sampled every 0.05 (an overlap lasts ~1)."""
+    (before the fix min_gap fell to -0.77 here: a disk deep inside the intruder). The
+    smallest gap over all pairs, intruder included (measure.min_gap), sampled every 0.05 (an
+    overlap lasts ~1)."""
     from evmd import ObservableRecorder
 
-    cfg = {"system": {"n": 2000, "packing_fraction": 0.05, "boundary": "periodic"},
-           "dynamics": {"restitution": 1.0, "friction": 0.0}, "driving": {"kind": "none"},
-           "intruder": {"enabled": True, "force": 0.0}, "run": {"duration": 60.0, "seed": 1}}
-    from evmd import Config
-
-    sim = Simulation(Config.from_dict(cfg), seed=1)
+    sim = Simulation({"system": {"n": 2000, "packing_fraction": 0.05, "boundary": "periodic"},
+                      "dynamics": {"restitution": 1.0, "friction": 0.0},
+                      "driving": {"kind": "none"}, "intruder": {"enabled": True, "force": 0.0},
+                      "run": {"duration": 60.0, "seed": 1}}, seed=1)
     rec = sim.add_operation(ObservableRecorder(0.05))
     sim.run(until=60.0)
     assert sim.counters["collisions"] > 2000
