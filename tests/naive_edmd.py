@@ -30,7 +30,12 @@ class NaiveSystem:
     """State (positions, velocities) with radii, masses and a box; periodic or walls per axis."""
 
     def __init__(self, pos, vel, radii, masses, lx, lz, periodic_x, periodic_z, restitution=1.0,
-                 friction=0.0, wall_restitution=1.0):
+                 friction=0.0, wall_restitution=1.0, tc=0.0, guard_velocity=0.0,
+                 last_collision=None):
+        """Collapse guard (Luding & McNamara's TC model and a velocity threshold): a collision is
+        elastic if eps < 1 and either partner collided less than ``tc`` ago (real time; walls
+        count) or the true relative normal speed is below ``guard_velocity``.
+        ``last_collision``: each particle's last collision time relative to t = 0 (-inf: none)."""
         self.pos = np.array(pos, dtype=float)
         self.vel = np.array(vel, dtype=float)
         self.r = np.asarray(radii, dtype=float)
@@ -41,6 +46,11 @@ class NaiveSystem:
         self.eps_w = wall_restitution
         self.gamma = friction
         self.t = 0.0
+        self.tc = tc
+        self.vg = guard_velocity
+        self.last = (np.full(len(self.r), -np.inf) if last_collision is None
+                     else np.array(last_collision, dtype=float))
+        self.guarded = 0
 
     def _separations(self):
         d = self.pos[:, None, :] - self.pos[None, :, :]
@@ -122,9 +132,18 @@ class NaiveSystem:
             if self.periodic[a]:
                 self.pos[:, a] %= self.L[a]
 
+    def _guarded(self, eps, particles, un):
+        if eps >= 1.0:
+            return False
+        recent = any(self.t - self.last[k] < self.tc for k in particles)
+        return bool(recent or abs(un) < self.vg)
+
     def collide(self, kind, i, j):
         if kind == "wall":
-            self.vel[i, j] *= -self.eps_w
+            guarded = self._guarded(self.eps_w, (i,), self.vel[i, j])
+            self.guarded += guarded
+            self.vel[i, j] *= -(1.0 if guarded else self.eps_w)
+            self.last[i] = self.t
             return
         d = self.pos[i] - self.pos[j]
         for a in range(2):
@@ -133,9 +152,12 @@ class NaiveSystem:
         n = d / np.linalg.norm(d)
         gn = np.dot(self.vel[i] - self.vel[j], n)
         mu = self.m[i] * self.m[j] / (self.m[i] + self.m[j])
-        jn = (1 + self.eps) * mu * gn
+        guarded = self._guarded(self.eps, (i, j), gn)
+        self.guarded += guarded
+        jn = (1 + (1.0 if guarded else self.eps)) * mu * gn
         self.vel[i] -= jn / self.m[i] * n
         self.vel[j] += jn / self.m[j] * n
+        self.last[i] = self.last[j] = self.t
 
     def step(self):
         """Advance to the next event and apply it; returns (time, kind, i, j)."""

@@ -161,6 +161,41 @@ def _random_small_system(rng, n, boundary, intruder, eta):
     return make_state(pos, vel, radii, masses, box.lx, box.lz, boundary, species)
 
 
+def _shadow(st, sim, eps, gamma, eps_wall, events=1000, epoch=1.0, tc=0.0, guard_velocity=0.0):
+    """Shadow ``events`` physical events of the engine with the naive reference, restarted from
+    the engine's state after every event (with each particle's last collision time, for the
+    collapse guard). Returns the counts of pair and wall events and of guarded collisions."""
+    stepper = KernelStepper(sim, epoch=epoch)
+    pos, vel = st.positions.copy(), st.velocities.copy()
+    last = np.full(len(st.radii), -np.inf)
+    t = 0.0
+    kinds = {"pair": 0, "wall": 0, "guarded": 0}
+    for _ in range(events):
+        ref = NaiveSystem(pos, vel, st.radii, st.masses, st.box.lx, st.box.lz,
+                          st.box.periodic_x, st.box.periodic_z, eps, gamma, eps_wall,
+                          tc=tc, guard_velocity=guard_velocity, last_collision=last - t)
+        dt, kind, i, j = ref.next_event()
+        if not np.isfinite(dt):  # friction and dissipation have stopped all contacts
+            break
+        t_ev, ei, epartner, epos, evel = stepper.next_physical()
+        assert t_ev == pytest.approx(t + dt, abs=1e-9 * max(1.0, t))
+        if kind == "pair":
+            assert epartner >= 0 and {ei, epartner} == {i, j}
+        else:
+            assert epartner < 0 and ei == i
+        kinds[kind] += 1
+        ref.stream(t_ev - t)
+        ref.collide(kind, i, j)
+        ref.wrap()
+        kinds["guarded"] += ref.guarded
+        d = epos - ref.pos
+        d -= np.array([st.box.lx, st.box.lz]) * np.round(d / [st.box.lx, st.box.lz])
+        assert np.abs(d).max() < 1e-9
+        np.testing.assert_allclose(evel, ref.vel, atol=1e-9 * max(1.0, np.abs(ref.vel).max()))
+        pos, vel, last, t = epos, evel, ref.last + t, t_ev
+    return kinds
+
+
 @pytest.mark.parametrize("boundary, intruder, n, eta, eps, gamma", [
     # friction and dissipation small enough that 1000 events happen before motion dies out
     ("periodic", False, 20, 0.3, 0.99, 0.005),
@@ -178,37 +213,42 @@ def test_engine_shadows_naive_reference(boundary, intruder, n, eta, eps, gamma, 
     collision), so two correct codes diverge after a few collisions per disk; restarting the
     reference at every event checks every prediction and collision of the engine exactly."""
     st = _random_small_system(rng, n, boundary, intruder, eta)
-    sim = make_sim(st, restitution=eps, friction=gamma, wall_restitution=0.9 if boundary == "walls" else 1.0,
+    eps_wall = 0.9 if boundary == "walls" else 1.0
+    sim = make_sim(st, restitution=eps, friction=gamma, wall_restitution=eps_wall,
                    dynamics={"collapse_guard": "none"})
-    stepper = KernelStepper(sim)
-    pos, vel = st.positions.copy(), st.velocities.copy()
-    t = 0.0
-    kinds = {"pair": 0, "wall": 0}
-    for _ in range(1000):
-        ref = NaiveSystem(pos, vel, st.radii, st.masses, st.box.lx, st.box.lz,
-                          st.box.periodic_x, st.box.periodic_z, eps, gamma,
-                          0.9 if boundary == "walls" else 1.0)
-        dt, kind, i, j = ref.next_event()
-        if not np.isfinite(dt):  # friction and dissipation have stopped all contacts
-            break
-        t_ev, ei, epartner, epos, evel = stepper.next_physical()
-        assert t_ev == pytest.approx(t + dt, abs=1e-9 * max(1.0, t))
-        if kind == "pair":
-            assert epartner >= 0 and {ei, epartner} == {i, j}
-        else:
-            assert epartner < 0 and ei == i
-        kinds[kind] += 1
-        ref.stream(t_ev - t)
-        ref.collide(kind, i, j)
-        ref.wrap()
-        d = epos - ref.pos
-        d -= np.array([st.box.lx, st.box.lz]) * np.round(d / [st.box.lx, st.box.lz])
-        assert np.abs(d).max() < 1e-9
-        np.testing.assert_allclose(evel, ref.vel, atol=1e-9 * max(1.0, np.abs(ref.vel).max()))
-        pos, vel, t = epos, evel, t_ev
+    kinds = _shadow(st, sim, eps, gamma, eps_wall)
     assert kinds["pair"] + kinds["wall"] >= 500
     if boundary == "walls":
         assert kinds["wall"] > 10
+
+
+@pytest.mark.parametrize("boundary, guard, eps, gamma, eta, tc, vg, epoch, events", [
+    ("walls", "both", 0.7, 0.001, 0.4, 0.05, 0.05, 0.25, 500),
+    ("periodic", "tc", 0.8, 0.002, 0.5, 0.5, 0.0, 0.25, 500),
+    ("periodic-x", "velocity", 0.7, 0.001, 0.4, 0.0, 0.05, 0.25, 500),
+    # strong friction, long epochs: t_c in rescaled time depends on when in the epoch the last
+    # collision was (recently_collided's factor 1 - gamma s_last, here down to 0.9)
+    ("walls", "tc", 0.9, 0.1, 0.5, 0.3, 0.0, 1.0, 300),
+])
+def test_collapse_guard_shadows_naive_reference(boundary, guard, eps, gamma, eta, tc, vg, epoch,
+                                                events, rng):
+    """The collapse guard against the naive reference's own (real-time) guard: a collision is
+    elastic if either partner collided less than t_c ago, or (velocity guard) its relative
+    normal speed is below guard_velocity. t_c and the threshold are chosen so that 40-70% of
+    the collisions are guarded, and the kernel's epochs are shorter than t_c or than the time
+    between a disk's collisions, so the last-collision times are carried over epoch starts
+    (engine.rebase), with friction. The run ends when friction and dissipation leave no
+    contact within reach (300-1000 events here). Same events, times, positions and velocities
+    to 1e-9 as in the shadowing test above, and the same guarded collisions."""
+    eps_wall = 0.8
+    st = _random_small_system(rng, 20, boundary, False, eta)
+    sim = make_sim(st, restitution=eps, friction=gamma, wall_restitution=eps_wall,
+                   dynamics={"collapse_guard": guard, "tc_time": max(tc, 1e-5),
+                             "guard_velocity": max(vg, 1e-6)})
+    kinds = _shadow(st, sim, eps, gamma, eps_wall, epoch=epoch, tc=tc, guard_velocity=vg)
+    assert kinds["pair"] + kinds["wall"] >= events
+    assert 0.2 < kinds["guarded"] / (kinds["pair"] + kinds["wall"]) < 0.9
+    assert sim.counters["guarded_collisions"] == kinds["guarded"]
 
 
 def test_bad_input_names_parameter():
