@@ -9,6 +9,8 @@ traceback.
 from __future__ import annotations
 
 import json
+import math
+import os
 import sys
 from pathlib import Path
 from typing import Optional
@@ -21,9 +23,10 @@ from .io import RunData, RunFileError
 from .runner import RunBusyError, RunExistsError, RunWriteError
 from .runner import resume as resume_run, run as run_config
 from .simulation import SimulationError
-from .summary import format_table, summarize
+from .summary import KEYS as SUMMARY_KEYS, format_table, summarize
 
-app = typer.Typer(add_completion=False, no_args_is_help=True,
+# no rich markup: help texts hold units and sections in brackets ([time], [packing])
+app = typer.Typer(add_completion=False, no_args_is_help=True, rich_markup_mode=None,
                   help="Event-driven MD of driven granular hard disks (evmd).")
 
 USER_ERRORS = (ConfigError, RunExistsError, RunFileError, SimulationError, FileNotFoundError,
@@ -61,6 +64,9 @@ def run(config: Optional[Path] = typer.Argument(
     """Run a simulation and write OUT/run.h5."""
     def job():
         nonlocal config
+        if config is not None and example is not None:
+            raise ConfigError(f"CONFIG = {config} and --example = {example!r} given; allowed: "
+                              f"one of them")
         if config is None:
             config = _example(example or MAIN_JOB)
             if not quiet:
@@ -178,15 +184,72 @@ def export_cmd(run_dir: Path = typer.Argument(..., help="run directory (or run.h
     typer.echo(f"{path}: {n} frame(s)")
 
 
+def _grid_value(text: str):
+    """A --grid value: JSON where it is JSON (1e-3, true, null, [1,2]), a number where Python
+    reads one (.5), else the string itself (tc, none, walls: the config's own strings)."""
+    try:
+        return json.loads(text)
+    except ValueError:
+        pass
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+def _split_values(text: str) -> list[str]:
+    """Split v1,v2,... at the commas outside brackets, so that [1,2] stays one value."""
+    parts, depth, cur = [], 0, ""
+    for ch in text:
+        depth += (ch in "[{") - (ch in "]}")
+        if ch == "," and depth == 0:
+            parts.append(cur)
+            cur = ""
+        else:
+            cur += ch
+    return parts + [cur]
+
+
 def _parse_grid(items):
     grid = {}
     for item in items:
-        if "=" not in item or "." not in item.split("=", 1)[0]:
+        if "=" not in item or item.split("=", 1)[0].count(".") != 1:
             raise ConfigError(f"--grid {item!r}: expected section.key=v1,v2,...")
         key, values = item.split("=", 1)
-        grid[key] = [json.loads(v) if v.strip()[:1] in "-0123456789.[{tfn\"" else v
-                     for v in values.split(",")]
+        grid[key] = [_grid_value(v) for v in _split_values(values)]
     return grid
+
+
+def _check_observables(observables) -> None:
+    """Each --observable must be a summary key (summary.KEYS) or the sem of one, checked
+    before any member runs."""
+    sems = {k.replace("_mean", "") + "_sem" if k.endswith("_mean") else k + "_sem"
+            for k in SUMMARY_KEYS}
+    for obs in observables:
+        if obs not in SUMMARY_KEYS and obs not in sems:
+            raise ConfigError(f"--observable = {obs!r} is not a summary key; allowed: "
+                              f"{', '.join(SUMMARY_KEYS)} (and their *_sem)")
+
+
+def _check_sweep_out(out: Path) -> None:
+    """--out must be writable before the members run (they may take hours). A missing
+    directory is created, as `evmd run --out` and `evmd prepare --out` do."""
+    if out.is_dir():
+        raise ConfigError(f"--out = {out} is a directory; allowed: a JSON file path")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"--out = {out}: cannot create {out.parent} ({exc.strerror}); "
+                          f"allowed: a file in a writable directory") from None
+    if not os.access(out.parent, os.W_OK) or (out.exists() and not os.access(out, os.W_OK)):
+        raise ConfigError(f"--out = {out} is not writable; allowed: a file in a writable "
+                          f"directory")
+
+
+def _cell(mean: float, sem: float) -> str:
+    if not math.isfinite(mean):  # no member has a number (None or absent: Z with walls)
+        return "-"
+    return f"{mean:.5g} +- {sem:.2g}" if math.isfinite(sem) else f"{mean:.5g}"
 
 
 @app.command("sweep")
@@ -202,12 +265,16 @@ def sweep_cmd(config: Optional[Path] = typer.Argument(None, help="base TOML conf
     """Ensemble over a parameter grid; prints a markdown table of ensemble means +- sem."""
     from concurrent.futures import ProcessPoolExecutor
 
-    from .ensemble import sweep, table
+    from .ensemble import grid_configs, sweep, table
     try:
         base = load_config(config).to_dict() if config is not None else Config().to_dict()
         g = _parse_grid(grid)
         if members < 1:
             raise ConfigError(f"--members = {members} must be >= 1")
+        _check_observables(observable)
+        grid_configs(base, g)  # every grid point valid before --out is touched
+        if out is not None:
+            _check_sweep_out(out)
         if workers > 1:
             with ProcessPoolExecutor(workers) as ex:
                 recs = sweep(base, g, members, root_seed, map_fn=ex.map)
@@ -215,17 +282,24 @@ def sweep_cmd(config: Optional[Path] = typer.Argument(None, help="base TOML conf
             recs = sweep(base, g, members, root_seed)
     except USER_ERRORS as exc:
         _fail(exc)
+    save_error = None
     if out is not None:
-        out.write_text(json.dumps(recs, indent=1))
+        try:
+            out.write_text(json.dumps(recs, indent=1))
+        except OSError as exc:  # reported after the table, which then still shows the results
+            save_error = f"--out = {out}: writing failed ({exc.strerror})"
     keys = list(g)
     for obs in observable:
         rows = table(recs, keys, obs)
         typer.echo("| " + " | ".join(keys + [obs, "members"]) + " |")
         typer.echo("|" + "---|" * (len(keys) + 2))
         for r in rows:
-            val = f"{r[obs]:.5g} +- {r[obs + '_sem']:.2g}"
-            typer.echo("| " + " | ".join([str(r[k]) for k in keys] + [val, str(r["members"])]) + " |")
+            val = _cell(r[obs], r[obs + "_sem"])
+            typer.echo("| " + " | ".join([str(r[k]) for k in keys] + [val, str(r["members"])])
+                       + " |")
         typer.echo("")
+    if save_error:
+        _fail(save_error)
 
 
 def main(argv=None):

@@ -14,10 +14,14 @@ import dataclasses
 import difflib
 import json
 import math
+import numbers
 import tomllib
+import warnings
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 
 class ConfigError(ValueError):
@@ -56,7 +60,8 @@ class System:
     big_mass: float = 1.5625
     """[m_s] (paper: m_s:m_b = 16:25)"""
     initial: str = ""
-    """path of a prepared start state (HDF5 from `evmd prepare`); empty: build one"""
+    """path of a prepared start state (HDF5 from `evmd prepare`), relative to the TOML file's
+    folder (a dict: to the working directory); empty: build one"""
     member: int = 0
     """ensemble member to take from ``initial``"""
     cell_size: float = 0.0
@@ -196,8 +201,10 @@ class Config:
     packing: Packing = field(default_factory=Packing)
 
     @classmethod
-    def from_dict(cls, data: dict | None = None) -> "Config":
-        """Validate a nested dict (TOML layout) and fill defaults."""
+    def from_dict(cls, data: dict | None = None, stored: bool = False) -> "Config":
+        """Validate a nested dict (TOML layout) and fill defaults. ``stored``: a config read
+        back from a run file, checked value by value only (so that files written before a
+        check between values was added stay readable)."""
         data = {} if data is None else copy.deepcopy(data)
         if not isinstance(data, dict):
             raise ConfigError(f"config must be a table of sections, got {type(data).__name__}")
@@ -210,7 +217,7 @@ class Config:
                 raise ConfigError(f"[{name}] must be a table, got {value!r}")
             kwargs[name] = _build_section(name, SECTIONS[name], value)
         cfg = cls(**kwargs)
-        validate(cfg)
+        validate(cfg, plan=not stored)
         return cfg
 
     def to_dict(self) -> dict:
@@ -230,15 +237,26 @@ class Config:
 
 
 def load_config(path: str | Path) -> Config:
-    """Read and validate a TOML config file."""
+    """Read and validate a TOML config file. A relative ``[system] initial`` path is taken
+    relative to the config file's folder (where the file was written next to it), and stored
+    absolute."""
+    if isinstance(path, (Config, dict)):
+        return as_config(path)
     path = Path(path)
     try:
         with open(path, "rb") as fh:
             data = tomllib.load(fh)
     except FileNotFoundError:
         raise ConfigError(f"config file {path} does not exist") from None
+    except IsADirectoryError:
+        raise ConfigError(f"config file {path} is a directory") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"config file {path} is not valid TOML: {exc}") from None
+    system = data.get("system")
+    if isinstance(system, dict) and isinstance(system.get("initial"), str) and system["initial"]:
+        initial = Path(system["initial"]).expanduser()
+        if not initial.is_absolute():
+            system["initial"] = str((path.parent / initial).resolve())
     return Config.from_dict(data)
 
 
@@ -271,24 +289,36 @@ def _build_section(sec_name, cls, values):
     return cls(**out)
 
 
+def _is_bool(val):
+    return isinstance(val, (bool, np.bool_))
+
+
 def _coerce(name, val, default):
+    """Type check and normalise one value; numpy scalars (grids from np.linspace) become the
+    Python numbers they stand for."""
     if isinstance(default, bool):
-        if not isinstance(val, bool):
+        if not _is_bool(val):
             raise ConfigError(f"{name} must be true or false, got {val!r}")
-        return val
+        return bool(val)
     if isinstance(default, int):
-        if isinstance(val, bool) or not isinstance(val, int):
-            if isinstance(val, float) and val.is_integer():
-                return int(val)
+        if _is_bool(val) or not isinstance(val, numbers.Real):
             raise ConfigError(f"{name} must be an integer, got {val!r}")
-        return val
+        if isinstance(val, numbers.Integral):
+            return int(val)
+        if float(val).is_integer():
+            return int(val)
+        raise ConfigError(f"{name} must be an integer, got {val!r}")
     if isinstance(default, float):
-        if isinstance(val, bool) or not isinstance(val, (int, float)):
+        if _is_bool(val) or not isinstance(val, numbers.Real):
             raise ConfigError(f"{name} must be a number, got {val!r}")
         return float(val)
     if isinstance(default, str) and not isinstance(val, str) and name not in (
             "driving.frequency", "intruder.kick_interval", "intruder.position"):
         raise ConfigError(f"{name} must be a string, got {val!r}")
+    if isinstance(val, numbers.Real) and not _is_bool(val):
+        return float(val)
+    if isinstance(val, (list, tuple)):
+        return [float(v) if isinstance(v, numbers.Real) and not _is_bool(v) else v for v in val]
     return val
 
 
@@ -301,8 +331,10 @@ def _finite(x):
     return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
-def validate(cfg: Config) -> None:
-    """Check every value against its allowed range; raise ConfigError on the first failure."""
+def validate(cfg: Config, plan: bool = True) -> None:
+    """Check every value against its allowed range; raise ConfigError on the first failure.
+    ``plan``: also the checks between values of a run about to be made (a sample within the
+    duration; a warning for a force on a disabled intruder)."""
     s, d, dr, it, r, o = cfg.system, cfg.dynamics, cfg.driving, cfg.intruder, cfg.run, cfg.output
     _check("system.n", s.n, isinstance(s.n, int) and s.n >= 2, "an integer >= 2")
     _check("system.packing_fraction", s.packing_fraction,
@@ -357,6 +389,11 @@ def validate(cfg: Config) -> None:
            "a finite number >= 0")
     _check("run.sample_interval", r.sample_interval,
            _finite(r.sample_interval) and r.sample_interval > 0, "a finite number > 0")
+    if plan and 0 < r.duration < r.sample_interval:
+        raise ConfigError(
+            f"run.sample_interval = {r.sample_interval!r} is longer than run.duration = "
+            f"{r.duration!r}: the sampled part would hold no sample; allowed: "
+            f"0 < sample_interval <= duration")
     _check("run.seed", r.seed, isinstance(r.seed, int) and r.seed >= 0, "an integer >= 0")
     _check("run.watchdog_factor", r.watchdog_factor,
            _finite(r.watchdog_factor) and r.watchdog_factor > 1, "a finite number > 1")
@@ -364,6 +401,9 @@ def validate(cfg: Config) -> None:
         v = getattr(o, key)
         _check(f"output.{key}", v, _finite(v) and v >= 0, "a finite number >= 0")
     _validate_packing(cfg.packing)
+    if plan and it.force != 0.0 and not it.enabled:
+        warnings.warn(f"intruder.force = {it.force!r} has no effect: intruder.enabled = false",
+                      UserWarning, stacklevel=3)
 
 
 def _validate_packing(p: Packing) -> None:

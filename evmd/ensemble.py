@@ -7,9 +7,9 @@
     print(table(recs, ["system.packing_fraction", "dynamics.restitution"], "temperature_mean"))
 
 ``map_fn`` decides where members run: the builtin ``map`` (serial), a
-``concurrent.futures`` executor's ``map``, or a ``dask.distributed.Client.map`` followed by
-``client.gather`` -- ``run_member`` only takes plain dicts and ints and returns a plain dict,
-so it ships to any worker.
+``concurrent.futures`` executor's ``map``, or a ``dask.distributed.Client``'s ``map``
+(``sweep(..., map_fn=client.map)``; sweep waits for the futures) -- ``run_member`` only takes
+plain dicts and ints and returns a plain dict, so it ships to any worker.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import numpy as np
 
 from . import __version__
 from .analysis import ensemble_mean
-from .config import Config, as_config
+from .config import Config, ConfigError, as_config
 from .observables import ObservableRecorder
 from .simulation import Simulation
 from .summary import summarize
@@ -62,6 +62,14 @@ def _set(d: dict, dotted: str, value):
 def grid_configs(base: dict, grid: dict) -> list[dict]:
     """All combinations of the grid ("section.key": [values]) applied to base."""
     keys = list(grid)
+    for k in keys:
+        if k.count(".") != 1:
+            raise ConfigError(f"grid key {k!r} is not allowed; allowed: section.key")
+    if "run.seed" in grid:  # members never read it: their seeds are children of root_seed
+        raise ConfigError(f"grid key run.seed = {grid['run.seed']!r} is not allowed (member k "
+                          f"runs with child k of SeedSequence(root_seed), run.seed is not "
+                          f"used); allowed: any other key; for other seeds vary root_seed "
+                          f"(evmd sweep --root-seed)")
     out = []
     for values in itertools.product(*(grid[k] for k in keys)):
         cfg = Config.from_dict(base).to_dict()
@@ -73,9 +81,16 @@ def grid_configs(base: dict, grid: dict) -> list[dict]:
 
 def sweep(base: dict, grid: dict, members: int, root_seed: int = 0, map_fn=map) -> list[dict]:
     """Run ``members`` members at every grid point; returns the member summaries.
-    Member k of every grid point uses the same child seed (common random numbers)."""
+    Member k of every grid point uses the same child seed (common random numbers), so
+    ``run.seed`` cannot be a grid key (ConfigError): vary ``root_seed`` instead.
+
+    ``map_fn(run_member, configs, root_seeds, members)`` may return the summaries or futures
+    of them (anything with ``.result()``: concurrent.futures, dask); futures are waited for
+    here, so with a Dask cluster ``sweep(base, grid, 8, map_fn=client.map)`` (``client =
+    dask.distributed.Client(...)``) returns the summaries, not futures."""
     jobs = [(cfg, root_seed, k) for cfg in grid_configs(base, grid) for k in range(members)]
-    return list(map_fn(run_member, *zip(*jobs)))
+    results = list(map_fn(run_member, *zip(*jobs)))
+    return [r.result() if callable(getattr(r, "result", None)) else r for r in results]
 
 
 def _get(rec: dict, dotted: str):
@@ -87,7 +102,8 @@ def table(records: list[dict], keys: list[str], observable: str) -> list[dict]:
     """Ensemble mean and sem of ``observable`` per combination of ``keys``."""
     groups: dict = {}
     for r in records:
-        groups.setdefault(tuple(_get(r, k) for k in keys), []).append(r[observable])
+        # a key some members lack (no intruder at this grid point) counts as None: no value
+        groups.setdefault(tuple(_get(r, k) for k in keys), []).append(r.get(observable))
     rows = []
     for combo, values in sorted(groups.items()):
         e = ensemble_mean(values)

@@ -247,7 +247,22 @@ def _open_error(p, exc):
 
 class RunData:
     """A run read back from ``DIR/run.h5`` (or a path to the file). Works on runs in progress
-    too (their data end at the last checkpoint; ``complete`` is False)."""
+    too (their data end at the last checkpoint; ``complete`` is False).
+
+    Attributes:
+        observables: dict of 1-D float64 arrays, one value per sample (``time`` [time],
+            ``temperature`` [m_s R_s^2/time^2], ``momentum_x`` [m_s R_s/time], ``collisions``,
+            ``min_gap``, ``intruder_x`` [R_s], ...; evmd.observables lists them all)
+        config: the resolved Config of the run (its provenance, with the seed)
+        derived: dict of the quantities derived from it (``enskog_frequency`` [1/time],
+            ``kick_amplitude`` [m_s R_s/time], ``n_particles``, ...)
+        counters: dict of event counts at the end (or the last checkpoint)
+        final_state: the State at the end, None while the run is incomplete
+        complete: whether the run reached its end time; time, target: where it is, where it
+            goes [time]
+        wall_seconds: [s] inside the event loop; n_frames: trajectory frames stored
+        attrs: every attribute of the file's root (version, seed, creation time, ...)
+    """
 
     def __init__(self, path: str | Path):
         p = run_path(path)
@@ -270,7 +285,7 @@ class RunData:
             raise _open_error(p, exc) from None
         self.path = p
         try:
-            self.config = Config.from_dict(json.loads(self.attrs["config"]))
+            self.config = Config.from_dict(json.loads(self.attrs["config"]), stored=True)
         except (KeyError, ConfigError, json.JSONDecodeError) as exc:
             raise RunFileError(f"{p}: stored config is unreadable ({exc})") from None
         self.derived = json.loads(self.attrs.get("derived", "{}"))

@@ -1,12 +1,13 @@
 """Observables sampled during a run (an operation of the Simulation).
 
-Per sample, all float64: time, kinetic_energy, temperature (T = sum m v^2/(2N), all particles),
-temperature_small, temperature_big (same per species), momentum_x, momentum_z (sum m v),
-collisions (cumulative pair collisions) and collisions_<a>_<b> per species pair,
-wall_collisions, kicks, virial (cumulative
-sum sigma_ij |Delta p_ij| over pair collisions), min_gap (smallest (r_ij - sigma_ij)/sigma_ij),
-and with an intruder: intruder_x (unwrapped), intruder_z, intruder_vx, intruder_vz,
-force_impulse_x (cumulative impulse of the force kicks).
+Per sample, all float64: time [time], kinetic_energy [m_s R_s^2/time^2], temperature
+(T = sum m v^2/(2N), all particles) [m_s R_s^2/time^2], temperature_small, temperature_big
+(same per species), momentum_x, momentum_z (sum m v) [m_s R_s/time], collisions (cumulative
+pair collisions) and collisions_<a>_<b> per species pair, wall_collisions, kicks, virial
+(cumulative sum sigma_ij |Delta p_ij| over pair collisions) [m_s R_s^2/time], min_gap
+(smallest (r_ij - sigma_ij)/sigma_ij, dimensionless), and with an intruder: intruder_x
+(unwrapped), intruder_z [R_s], intruder_vx, intruder_vz [R_s/time], force_impulse_x
+(cumulative impulse of the force kicks) [m_s R_s/time].
 """
 
 from __future__ import annotations

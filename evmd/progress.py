@@ -5,6 +5,10 @@ The reporter is the ``progress`` callable of ``Simulation.run``, which calls it 
 return of the event loop: at each stop and at least every 2^21 events inside an epoch. Inside
 an epoch ``sim.time`` is still the epoch's start, so the reporter reads the simulated time
 reached from the event calendar (the time of the next pending event) instead.
+
+Rate and ETA are measured from the first call on: the kernels are compiled (up to a minute on
+an empty numba cache) before the event loop first returns, and that time says nothing about
+the pace of the run. Until a second call has measured it, the line shows "ETA - s".
 """
 
 from __future__ import annotations
@@ -30,12 +34,15 @@ def simulated_time(sim) -> float:
 
 class ProgressReporter:
     """Callable ``(sim, events_in_call)`` for ``Simulation.run(progress=...)``; use as a
-    context manager around the run."""
+    context manager around the run. ``t_start``, ``t_end``: start and end of the whole run
+    (the percentage shown is of the whole run); ``t_now``: where this part of it begins
+    (a resumed run: the checkpoint's time; default t_start)."""
 
     def __init__(self, t_start: float, t_end: float, quiet: bool = False, interval: float = 30.0,
-                 stream=None):
+                 stream=None, t_now: float | None = None):
         self.t_start = t_start
         self.t_end = t_end
+        self.t_now = t_start if t_now is None else t_now
         self.quiet = quiet
         self.interval = interval
         self.stream = stream or sys.stderr
@@ -44,7 +51,7 @@ class ProgressReporter:
         self._task = None
         self._last = -math.inf
         self._t0 = time.monotonic()
-        self._ev0 = None
+        self._ev0 = None  # (events, wall clock, simulated time) at the first call
         self._seen = None
 
     def __enter__(self):
@@ -57,23 +64,32 @@ class ProgressReporter:
                                  TimeRemainingColumn(), console=Console(file=self.stream))
             self._bar.__enter__()
             self._task = self._bar.add_task("run", total=max(self.t_end - self.t_start, 1e-300),
-                                            t=self.t_start, rate="-")
+                                            completed=self.t_now - self.t_start, t=self.t_now,
+                                            rate="-")
         return self
 
     def __exit__(self, *exc):
         if self._bar is not None:
             if self._seen is not None:  # updates are throttled: show where the run ended
                 t, _, rate, _ = self._seen
-                self._bar.update(self._task, completed=t - self.t_start, t=t, rate=f"{rate:.3g}")
+                self._bar.update(self._task, completed=t - self.t_start, t=t, rate=_fmt(rate))
             self._bar.__exit__(*exc)
         elif not self.quiet and self._seen is not None and exc[0] is None:
             self._line(*self._seen, final=True)
         return False
 
-    def _rate(self, events, now):
+    def _rate(self, events, now, t):
+        """Events per wall second since the first call (None before a second one)."""
         if self._ev0 is None:
-            self._ev0 = (events, now)
-        return (events - self._ev0[0]) / max(now - self._ev0[1], 1e-9)
+            self._ev0 = (events, now, t)
+        return (events - self._ev0[0]) / (now - self._ev0[1]) if now > self._ev0[1] else None
+
+    def _eta(self, t, now):
+        """Wall seconds to t_end at the pace since the first call (None: not measured yet)."""
+        _, now0, t0 = self._ev0
+        if t <= t0 or now <= now0:
+            return None
+        return (now - now0) * (self.t_end - t) / (t - t0)
 
     def __call__(self, sim, n_done=0):
         if self.quiet:
@@ -81,11 +97,11 @@ class ProgressReporter:
         now = time.monotonic()
         events = int(sim.w.counters[C_EVENTS])
         t = min(simulated_time(sim), self.t_end)
-        rate = self._rate(events, now)
+        rate = self._rate(events, now, t)
         self._seen = (t, events, rate, now)
         if self._bar is not None:
             if now - self._last > 0.2:
-                self._bar.update(self._task, completed=t - self.t_start, t=t, rate=f"{rate:.3g}")
+                self._bar.update(self._task, completed=t - self.t_start, t=t, rate=_fmt(rate))
                 self._last = now
         elif now - self._last >= self.interval:
             self._line(t, events, rate, now)
@@ -94,11 +110,13 @@ class ProgressReporter:
     def _line(self, t, events, rate, now, final=False):
         span = max(self.t_end - self.t_start, 1e-300)
         frac = min(max((t - self.t_start) / span, 0.0), 1.0)
-        elapsed = now - self._t0
         if final:
-            tail = f"done in {elapsed:.1f} s"
+            tail = f"done in {now - self._t0:.1f} s"  # compilation included: the wall time
         else:
-            eta = elapsed * (1 - frac) / frac if frac > 0 else math.nan
-            tail = f"ETA {eta:.0f} s" if math.isfinite(eta) else "ETA -"
+            tail = f"ETA {_fmt(self._eta(t, now), '.0f')} s"
         print(f"evmd: t = {t:.6g} / {self.t_end:.6g} ({100 * frac:.1f}%), {events} events, "
-              f"{rate:.3g} events/s, {tail}", file=self.stream, flush=True)
+              f"{_fmt(rate)} events/s, {tail}", file=self.stream, flush=True)
+
+
+def _fmt(x, spec=".3g") -> str:
+    return "-" if x is None else format(x, spec)

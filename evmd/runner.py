@@ -157,8 +157,10 @@ def _drive(sim, runfile, log, traj, quiet, progress_interval, stream, first_writ
     try:
         if first_write:
             runfile.write(sim, log, traj)
-        with ProgressReporter(sim.time, runfile.target, quiet=quiet, interval=progress_interval,
-                              stream=stream) as progress:
+        # percentages of the whole run, also when resumed: t = 10.1 / 20 is 50.5%
+        with ProgressReporter(runfile.start_time, runfile.target, quiet=quiet,
+                              interval=progress_interval, stream=stream,
+                              t_now=sim.time) as progress:
             sim.run(until=runfile.target, progress=progress)
         runfile.write(sim, log, traj, complete=True)
     except BaseException as exc:
@@ -213,7 +215,7 @@ def resume(out_dir, until: float | None = None, quiet: bool = True,
 def _resume_locked(out, until, quiet, progress_interval, stream):
     ckpt, observables, old = read_resume_point(out)
     extra = ckpt["extra"]
-    cfg = Config.from_dict(json.loads(ckpt["config"]))
+    cfg = Config.from_dict(json.loads(ckpt["config"]), stored=True)
     t_ckpt = float(ckpt["time"])
     start = float(extra["start_time"])
     target = float(extra["target"])

@@ -124,8 +124,8 @@ def derive(cfg: Config, state: State) -> Derived:
                 f"box length L{axis} = {length:.4g} holds {nc} cell(s) of width >= {w_min:.4g}; "
                 f"a periodic axis needs at least {need} for {what} ({need} = 2 x "
                 f"{(need - 2) // 2} + 2 cells, so that the minimum image of every pair that can "
-                f"touch is unambiguous); increase system.n or change "
-                f"system.aspect_ratio/cell_size")
+                f"touch is unambiguous); increase system.n (now {state.n}, at packing "
+                f"fraction {state.packing_fraction:.4g}) or change system.aspect_ratio/cell_size")
     winx, winz = windows
     n = state.n
     v_th = math.sqrt(cfg.driving.temperature / masses.min())
@@ -419,9 +419,16 @@ class Simulation:
         """
         if (until is None) == (duration is None):
             raise ValueError("give exactly one of until= or duration=")
-        target = float(until) if until is not None else self.time + float(duration)
-        if not math.isfinite(target) or target < self.time:
-            raise ValueError(f"until = {target} is before the current time {self.time}")
+        if duration is not None:
+            if not (math.isfinite(float(duration)) and float(duration) >= 0):
+                raise ValueError(f"duration = {duration} must be a finite number >= 0 [time]")
+            target = self.time + float(duration)
+        else:
+            target = float(until)
+            if not math.isfinite(target):
+                raise ValueError(f"until = {until} must be a finite time [time]")
+            if target < self.time:
+                raise ValueError(f"until = {target} is before the current time {self.time}")
         self._warm_up()
         gamma = self.prm.gamma
         max_epoch = 1.0 / gamma if gamma > 0 else math.inf

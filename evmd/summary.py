@@ -23,9 +23,52 @@ import numpy as np
 from .analysis import mean_sem, rate_estimate
 
 
+# unit and meaning of every key summarize() can return (the *_sem keys: the same unit)
+KEYS = {
+    "time": ("time", "time of the last sample"),
+    "samples": ("", "samples of the observables"),
+    "stationary_samples": ("", "samples at t >= run.equilibration, used for the means"),
+    "events": ("", "events of the whole run"),
+    "collisions": ("", "pair collisions of the whole run"),
+    "wall_seconds": ("s", "wall time inside the event loop (compilation and Python excluded)"),
+    "events_per_second": ("1/s", "events / wall_seconds"),
+    "guarded_fraction": ("", "share of the collisions made elastic by the collapse guard"),
+    "temperature_mean": ("m_s R_s^2/time^2", "granular temperature T = sum m v^2 / (2 N)"),
+    "temperature_target": ("m_s R_s^2/time^2", "driving.temperature"),
+    "temperature_small_mean": ("m_s R_s^2/time^2", "T of the small disks"),
+    "temperature_big_mean": ("m_s R_s^2/time^2", "T of the big disks"),
+    "collision_frequency": ("1/time", "collisions per particle per unit time (x2 for the pair)"),
+    "enskog_frequency": ("1/time", "omega_E of Enskog theory"),
+    "compressibility_factor": ("", "Z = P A / (N T), collisional virial"),
+    "energy_relative_drift": ("", "max |E(t) - E(0)| / E(0)"),
+    "min_gap": ("", "smallest (r_ij - sigma_ij) / sigma_ij over the samples"),
+    "intruder_velocity_mean": ("R_s/time", "mean x-velocity of the intruder"),
+    "intruder_force": ("m_s R_s/time^2", "intruder.force"),
+    "mobility": ("time/m_s", "intruder_velocity_mean / intruder_force"),
+    "intruder_free_velocity": ("R_s/time", "F / (m_0 gamma): the intruder alone in friction"),
+    "kick_amplitude": ("m_s R_s/time", "p_dr of Eq. 7"),
+    "kick_frequency": ("1/time", "f_dr, kicks per particle per unit time"),
+    "packing_fraction": ("", "packing fraction of the box"),
+}
+
+# shown next to the value in format_table: what a reader could take for something else
+NOTES = {
+    "wall_seconds": "inside the event loop: compilation, sampling and output excluded",
+}
+
+# why a key is null (None) when it is
+NOT_APPLICABLE = {
+    "compressibility_factor": "periodic boxes only (walls add a virial of their own)",
+    "energy_relative_drift": "conservative runs only (eps = 1, gamma = 0, no kicks or force)",
+    "events_per_second": "no time in the event loop",
+    "collision_frequency": "fewer than two stationary samples",
+}
+
+
 def summarize(run) -> dict:
     """Summary dict of a RunData (or anything with .observables, .config, .counters,
-    .wall_seconds, .derived)."""
+    .wall_seconds, .derived): the keys of ``KEYS`` (units and meanings there), means with
+    their standard errors in ``*_sem``; None where a key does not apply (``NOT_APPLICABLE``)."""
     obs = run.observables
     cfg = run.config
     der = run.derived
@@ -89,18 +132,24 @@ def summarize(run) -> dict:
 
 
 def format_table(summary: dict) -> str:
-    """Human-readable two-column table, means shown with their sem."""
+    """Human-readable table: key, value (means with their sem), [unit]; a key that does not
+    apply says why."""
     rows = []
-    skip = set()
     for k, v in summary.items():
-        if k in skip or k.endswith("_sem"):
+        if k.endswith("_sem"):
             continue
         sem_key = k.replace("_mean", "") + "_sem" if k.endswith("_mean") else k + "_sem"
         if sem_key in summary and summary[sem_key] is not None and v is not None:
-            rows.append((k, f"{v:.6g} +- {summary[sem_key]:.2g}"))
+            text = f"{v:.6g} +- {summary[sem_key]:.2g}"
+        elif v is None:
+            text = f"n/a: {NOT_APPLICABLE[k]}" if k in NOT_APPLICABLE else "n/a"
         elif isinstance(v, float):
-            rows.append((k, f"{v:.6g}"))
+            text = f"{v:.6g}"
         else:
-            rows.append((k, str(v)))
-    w = max(len(k) for k, _ in rows)
-    return "\n".join(f"{k:<{w}}  {v}" for k, v in rows)
+            text = str(v)
+        unit = KEYS.get(k, ("", ""))[0]
+        unit = f"[{unit}]" if unit and v is not None else ""
+        rows.append((k, text, f"{unit} {NOTES[k]}" if k in NOTES else unit))
+    w = max(len(k) for k, _, _ in rows)
+    wv = max(len(t) for _, t, u in rows if u) if any(u for _, _, u in rows) else 0
+    return "\n".join(f"{k:<{w}}  {t:<{wv}}  {u}".rstrip() for k, t, u in rows)

@@ -50,7 +50,8 @@ def test_long_inelastic_driven_run_has_no_overlaps(boundary, intruder):
     cfg = {"system": {"n": 2000, "packing_fraction": 0.6, "boundary": boundary,
                       "aspect_ratio": 0.5 if boundary == "periodic-x" else 1.0},
            "dynamics": {"restitution": 0.7, "friction": 1.0},
-           "intruder": {"enabled": intruder, "force": 20.0}, "run": {"seed": 4}}
+           "intruder": {"enabled": intruder, "force": 20.0 if intruder else 0.0},
+           "run": {"seed": 4}}
     sim = Simulation(cfg)
     rec = sim.add_operation(ObservableRecorder(0.05))
     sim.run(until=20.0)

@@ -112,9 +112,11 @@ def test_summary_table_and_json(run_dir):
     assert s["time"] == 2.0 and s["samples"] == 41
     table = runner.invoke(app, ["summary", str(run_dir)])
     assert table.exit_code == 0
-    rows = dict(re.split(r"\s{2,}", line, maxsplit=1) for line in table.stdout.splitlines())
-    assert rows["samples"] == "41"
-    mean, sem = rows["temperature_mean"].split(" +- ")
+    # key, value, [unit] (and a note), separated by two or more spaces
+    rows = {p[0]: p[1:] for p in (re.split(r"\s{2,}", line) for line in table.stdout.splitlines())}
+    assert rows["samples"] == ["41"]
+    assert rows["temperature_mean"][1] == "[m_s R_s^2/time^2]"
+    mean, sem = rows["temperature_mean"][0].split(" +- ")
     assert float(mean) == pytest.approx(s["temperature_mean"], rel=1e-5)
     assert float(sem) == pytest.approx(s["temperature_sem"], rel=0.05)
 

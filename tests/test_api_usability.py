@@ -1,0 +1,126 @@
+"""What a user meets first through the Python API and the summary: values from numpy grids,
+config files next to their data, clear messages for runs that cannot be made, a summary that
+says what each number is and why one is missing."""
+
+import json
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+import evmd
+from evmd import Config, ConfigError, Simulation, load_config
+from evmd.summary import KEYS, NOT_APPLICABLE, format_table, summarize
+
+SMALL = {"system": {"n": 60, "packing_fraction": 0.3}, "run": {"duration": 0.5,
+                                                               "sample_interval": 0.1}}
+
+
+def test_numpy_scalars_are_accepted_as_the_numbers_they_are():
+    """Grids built with np.arange / np.linspace hand numpy scalars to the config."""
+    cfg = Config.from_dict({"system": {"n": np.int64(100), "packing_fraction": np.float32(0.5),
+                                       "small_fraction": np.float64(0.5)},
+                            "intruder": {"enabled": np.bool_(True), "force": np.int32(2),
+                                         "position": [np.float32(3.0), np.int64(4)]},
+                            "run": {"seed": np.uint8(3)}})
+    assert type(cfg.system.n) is int and cfg.system.n == 100
+    assert type(cfg.system.packing_fraction) is float
+    assert cfg.system.packing_fraction == pytest.approx(0.5)
+    assert cfg.intruder.enabled is True and type(cfg.intruder.force) is float
+    assert cfg.intruder.position == [3.0, 4.0] and cfg.run.seed == 3
+    json.dumps(cfg.to_dict())  # storable as the run's provenance
+    with pytest.raises(ConfigError, match=r"system.n must be an integer, got .*2\.5"):
+        Config.from_dict({"system": {"n": np.float64(2.5)}})
+    with pytest.raises(ConfigError, match="intruder.enabled must be true or false"):
+        Config.from_dict({"intruder": {"enabled": np.int64(1)}})
+
+
+def test_sample_interval_longer_than_the_duration_is_refused():
+    with pytest.raises(ConfigError, match=r"run.sample_interval = 5.0 is longer than "
+                                          r"run.duration = 1.0.*sample_interval <= duration"):
+        Config.from_dict({"run": {"duration": 1.0, "sample_interval": 5.0}})
+    Config.from_dict({"run": {"duration": 0.0, "sample_interval": 5.0}})  # nothing sampled
+
+
+def test_stored_configs_are_read_back_without_the_checks_between_values():
+    """Run files written before a check between values existed stay readable."""
+    d = Config().to_dict()
+    d["run"].update(duration=1.0, sample_interval=5.0)
+    assert Config.from_dict(d, stored=True).run.sample_interval == 5.0
+    d["run"]["sample_interval"] = -1.0  # a value out of its own range is refused still
+    with pytest.raises(ConfigError, match="run.sample_interval"):
+        Config.from_dict(d, stored=True)
+
+
+def test_force_on_a_disabled_intruder_warns():
+    with pytest.warns(UserWarning, match="intruder.force = 5.0 has no effect"):
+        Config.from_dict({"intruder": {"force": 5.0}})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        Config.from_dict({"intruder": {"force": 5.0, "enabled": True}})
+
+
+def test_relative_initial_path_is_relative_to_the_config_file(tmp_path, monkeypatch):
+    sub = tmp_path / "study"
+    sub.mkdir()
+    (sub / "run.toml").write_text('[system]\ninitial = "prep/prepared.h5"\n')
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    cfg = load_config("../study/run.toml")
+    assert cfg.system.initial == str((sub / "prep" / "prepared.h5").resolve())
+    (sub / "abs.toml").write_text(f'[system]\ninitial = "{tmp_path / "x.h5"}"\n')
+    assert load_config(sub / "abs.toml").system.initial == str(tmp_path / "x.h5")
+
+
+def test_load_config_takes_a_dict_or_a_config_too():
+    assert load_config({"system": {"n": 50}}).system.n == 50
+    assert load_config(Config()).system.n == Config().system.n
+    with pytest.raises(ConfigError, match="is a directory"):
+        load_config(".")
+
+
+def test_run_arguments_name_what_is_wrong():
+    sim = Simulation(SMALL)
+    with pytest.raises(ValueError, match=r"duration = -1.0 must be a finite number >= 0"):
+        sim.run(duration=-1.0)
+    with pytest.raises(ValueError, match=r"until = nan must be a finite time"):
+        sim.run(until=math.nan)
+    with pytest.raises(ValueError, match=r"until = -2.0 is before the current time 0.0"):
+        sim.run(until=-2.0)
+
+
+def test_too_few_particles_names_system_n():
+    with pytest.raises(ConfigError, match=r"increase system.n \(now 2, at packing fraction"):
+        Simulation({"system": {"n": 2, "packing_fraction": 0.3}})
+
+
+@pytest.fixture(scope="module")
+def periodic_x_summary(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run")
+    evmd.run({"system": {"n": 200, "packing_fraction": 0.4, "boundary": "periodic-x",
+                         "aspect_ratio": 0.5},
+              "dynamics": {"restitution": 0.9, "friction": 1.0},
+              "intruder": {"enabled": True, "force": 5.0},
+              "run": {"duration": 2.0, "sample_interval": 0.1}}, out, quiet=True)
+    return summarize(evmd.RunData(out))
+
+
+def test_every_summary_key_has_a_unit_and_a_meaning(periodic_x_summary):
+    s = periodic_x_summary
+    for k in s:
+        assert k.endswith("_sem") or k in KEYS, f"summary key {k} is not described in KEYS"
+    assert set(NOT_APPLICABLE) <= set(KEYS)
+
+
+def test_summary_table_says_why_a_number_is_missing(periodic_x_summary):
+    s = periodic_x_summary
+    assert s["compressibility_factor"] is None  # periodic boxes only
+    table = format_table(s)
+    line = next(r for r in table.splitlines() if r.startswith("compressibility_factor"))
+    assert "n/a: periodic boxes only" in line
+    line = next(r for r in table.splitlines() if r.startswith("wall_seconds"))
+    assert "[s] inside the event loop" in line
+    line = next(r for r in table.splitlines() if r.startswith("mobility "))
+    assert "+-" in line and "[time/m_s]" in line
