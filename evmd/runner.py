@@ -179,8 +179,15 @@ def run(config, out_dir, seed: int | None = None, overwrite: bool = False,
         quiet: bool = True, progress_interval: float = 30.0, stream=None) -> Path:
     """Simulate ``config`` for run.equilibration + run.duration and write ``out_dir/run.h5``.
 
+    config: a Config, a dict in the TOML layout, or the path of a TOML file.
+    out_dir: the run directory (made if missing; run.h5, checkpoints and a lock file go there).
+    seed: overrides run.seed (the run is a pure function of config and seed).
+    overwrite: replace a run already in out_dir (else RunExistsError).
+    quiet: no progress output; progress_interval [s]: wall time between status lines when
+    not on a terminal; stream: where progress goes (default stderr).
+
     Everything is validated and the start state built before any file is touched. Returns the
-    path of the run file.
+    path of the run file; read it with ``RunData(out_dir)``.
     """
     cfg = as_config(config)
     out = Path(out_dir)
