@@ -18,7 +18,7 @@ from typing import Optional
 import typer
 
 from .checkpoint import CheckpointError
-from .config import ConfigError, Config, load_config
+from .config import ConfigError, Config, load_config, to_toml
 from .io import RunData, RunFileError
 from .runner import RunBusyError, RunExistsError, RunWriteError
 from .runner import resume as resume_run, run as run_config
@@ -91,13 +91,15 @@ def summary_cmd(run_dir: Path = typer.Argument(..., help="run directory (or run.
 
 
 @app.command("config")
-def config_cmd(config: Optional[Path] = typer.Argument(None, help="TOML config to resolve")):
-    """Print the resolved configuration (defaults filled in) as JSON."""
+def config_cmd(config: Optional[Path] = typer.Argument(None, help="TOML config to resolve"),
+               as_json: bool = typer.Option(False, "--json", help="JSON, without comments")):
+    """Print the resolved configuration (defaults filled in) as TOML, each key with its unit,
+    meaning and range as a comment: `evmd config > my.toml` is a config to edit."""
     try:
         cfg = load_config(config) if config is not None else Config()
     except USER_ERRORS as exc:
         _fail(exc)
-    typer.echo(json.dumps(cfg.to_dict(), indent=2))
+    typer.echo(json.dumps(cfg.to_dict(), indent=2) if as_json else to_toml(cfg))
 
 
 @app.command("prepare")

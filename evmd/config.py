@@ -110,6 +110,7 @@ class Intruder:
     """[intruder] the pulled tracer (Eq. 3)."""
 
     enabled: bool = False
+    """add one intruder (species 2) to the fluid"""
     radius: float = 2.0
     """[R_s]"""
     mass: float = 4.0
@@ -269,6 +270,51 @@ def as_config(cfg: Config | dict | str | Path | None) -> Config:
     if isinstance(cfg, dict):
         return Config.from_dict(cfg)
     return load_config(cfg)
+
+
+def field_docs() -> dict[str, str]:
+    """{"section.key": docstring} of every config key, read from this module's source (the
+    string under each field: its unit in brackets, meaning and allowed range)."""
+    import ast
+    import inspect
+    import sys
+
+    tree = ast.parse(inspect.getsource(sys.modules[__name__]))
+    section_of = {cls.__name__: name for name, cls in SECTIONS.items()}
+    docs = {}
+    for node in tree.body:
+        if isinstance(node, ast.ClassDef) and node.name in section_of:
+            body = node.body
+            for a, b in zip(body, body[1:]):
+                if (isinstance(a, ast.AnnAssign) and isinstance(a.target, ast.Name)
+                        and isinstance(b, ast.Expr) and isinstance(b.value, ast.Constant)
+                        and isinstance(b.value.value, str)):
+                    docs[f"{section_of[node.name]}.{a.target.id}"] = " ".join(b.value.value.split())
+    return docs
+
+
+def to_toml(cfg: Config, comments: bool = True) -> str:
+    """The config as TOML (``load_config`` reads it back to the same Config), each key with its
+    docstring as a comment."""
+    docs = field_docs() if comments else {}
+
+    def value(v):
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, float) and not math.isfinite(v):
+            return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf")
+        if isinstance(v, (list, tuple)):
+            return "[" + ", ".join(value(x) for x in v) + "]"
+        return json.dumps(v) if isinstance(v, str) else repr(v)
+
+    lines = []
+    for sec, keys in cfg.to_dict().items():
+        lines.append(f"[{sec}]")
+        for key, v in keys.items():
+            doc = docs.get(f"{sec}.{key}")
+            lines.append(f"{key} = {value(v)}" + (f"  # {doc}" if doc else ""))
+        lines.append("")
+    return "\n".join(lines)
 
 
 # ----------------------------------------------------------------------------- helpers

@@ -124,3 +124,29 @@ def test_summary_table_says_why_a_number_is_missing(periodic_x_summary):
     assert "[s] inside the event loop" in line
     line = next(r for r in table.splitlines() if r.startswith("mobility "))
     assert "+-" in line and "[time/m_s]" in line
+
+
+def test_evmd_config_prints_a_commented_toml_that_reads_back(tmp_path):
+    """`evmd config > my.toml` gives a config to edit: every key with its docstring as a
+    comment, and read back it is the same Config."""
+    import tomllib
+
+    from typer.testing import CliRunner
+
+    from evmd.cli import app
+    from evmd.config import field_docs
+
+    src = tmp_path / "in.toml"
+    src.write_text('[system]\nn = 123\nboundary = "periodic-x"\n[intruder]\nenabled = true\n'
+                   'position = [3.0, 4.5]\n[driving]\nfrequency = 2.5\n')
+    res = CliRunner().invoke(app, ["config", str(src)])
+    assert res.exit_code == 0, res.stderr
+    assert Config.from_dict(tomllib.loads(res.stdout)) == load_config(src)
+    docs = field_docs()
+    for sec, keys in Config().to_dict().items():
+        for key in keys:
+            assert f"{sec}.{key}" in docs, f"{sec}.{key} has no docstring in evmd/config.py"
+    line = next(r for r in res.stdout.splitlines() if r.startswith("friction ="))
+    assert "# [1/time] viscous friction gamma" in line
+    js = CliRunner().invoke(app, ["config", str(src), "--json"])
+    assert json.loads(js.stdout)["system"]["n"] == 123
