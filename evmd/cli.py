@@ -218,7 +218,7 @@ def _parse_grid(items):
         if "=" not in item or item.split("=", 1)[0].count(".") != 1:
             raise ConfigError(f"--grid {item!r}: expected section.key=v1,v2,...")
         key, values = item.split("=", 1)
-        grid[key] = [_grid_value(v) for v in _split_values(values)]
+        grid[key] = [_grid_value(v.strip()) for v in _split_values(values)]
     return grid
 
 

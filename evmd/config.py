@@ -204,8 +204,7 @@ class Config:
     @classmethod
     def from_dict(cls, data: dict | None = None, stored: bool = False) -> "Config":
         """Validate a nested dict (TOML layout) and fill defaults. ``stored``: a config read
-        back from a run file, checked value by value only (so that files written before a
-        check between values was added stay readable)."""
+        back from a run file (no warnings about it)."""
         data = {} if data is None else copy.deepcopy(data)
         if not isinstance(data, dict):
             raise ConfigError(f"config must be a table of sections, got {type(data).__name__}")
@@ -264,9 +263,8 @@ def load_config(path: str | Path) -> Config:
 def as_config(cfg: Config | dict | str | Path | None) -> Config:
     if cfg is None:
         return Config()
-    if isinstance(cfg, Config):
-        validate(cfg)
-        return cfg
+    if isinstance(cfg, Config):  # rebuilt, so that values set on it are coerced and checked
+        return Config.from_dict(cfg.to_dict())
     if isinstance(cfg, dict):
         return Config.from_dict(cfg)
     return load_config(cfg)
@@ -298,14 +296,31 @@ def to_toml(cfg: Config, comments: bool = True) -> str:
     docstring as a comment."""
     docs = field_docs() if comments else {}
 
+    def string(v):  # a TOML basic string: escape what the spec requires, nothing else
+        out = []
+        for ch in v:
+            if ch in '"\\':
+                out.append("\\" + ch)
+            elif (ord(ch) < 0x20 and ch != "\t") or ord(ch) == 0x7F:
+                out.append(f"\\u{ord(ch):04x}")
+            else:
+                out.append(ch)
+        return '"' + "".join(out) + '"'
+
     def value(v):
-        if isinstance(v, bool):
+        if _is_bool(v):
             return "true" if v else "false"
-        if isinstance(v, float) and not math.isfinite(v):
-            return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf")
+        if isinstance(v, str):
+            return string(v)
+        if isinstance(v, numbers.Integral):
+            return str(int(v))
+        if isinstance(v, numbers.Real):
+            v = float(v)
+            return repr(v) if math.isfinite(v) else ("nan" if math.isnan(v) else
+                                                     ("inf" if v > 0 else "-inf"))
         if isinstance(v, (list, tuple)):
             return "[" + ", ".join(value(x) for x in v) + "]"
-        return json.dumps(v) if isinstance(v, str) else repr(v)
+        raise ConfigError(f"cannot write {v!r} as TOML")
 
     lines = []
     for sec, keys in cfg.to_dict().items():
@@ -342,6 +357,8 @@ def _is_bool(val):
 def _coerce(name, val, default):
     """Type check and normalise one value; numpy scalars (grids from np.linspace) become the
     Python numbers they stand for."""
+    if isinstance(val, np.ndarray):
+        val = val.tolist()
     if isinstance(default, bool):
         if not _is_bool(val):
             raise ConfigError(f"{name} must be true or false, got {val!r}")
@@ -379,8 +396,8 @@ def _finite(x):
 
 def validate(cfg: Config, plan: bool = True) -> None:
     """Check every value against its allowed range; raise ConfigError on the first failure.
-    ``plan``: also the checks between values of a run about to be made (a sample within the
-    duration; a warning for a force on a disabled intruder)."""
+    ``plan``: a config for a run about to be made, not one read back from a file: warn of a
+    force on a disabled intruder."""
     s, d, dr, it, r, o = cfg.system, cfg.dynamics, cfg.driving, cfg.intruder, cfg.run, cfg.output
     _check("system.n", s.n, isinstance(s.n, int) and s.n >= 2, "an integer >= 2")
     _check("system.packing_fraction", s.packing_fraction,
@@ -435,11 +452,6 @@ def validate(cfg: Config, plan: bool = True) -> None:
            "a finite number >= 0")
     _check("run.sample_interval", r.sample_interval,
            _finite(r.sample_interval) and r.sample_interval > 0, "a finite number > 0")
-    if plan and 0 < r.duration < r.sample_interval:
-        raise ConfigError(
-            f"run.sample_interval = {r.sample_interval!r} is longer than run.duration = "
-            f"{r.duration!r}: the sampled part would hold no sample; allowed: "
-            f"0 < sample_interval <= duration")
     _check("run.seed", r.seed, isinstance(r.seed, int) and r.seed >= 0, "an integer >= 0")
     _check("run.watchdog_factor", r.watchdog_factor,
            _finite(r.watchdog_factor) and r.watchdog_factor > 1, "a finite number > 1")
@@ -448,8 +460,21 @@ def validate(cfg: Config, plan: bool = True) -> None:
         _check(f"output.{key}", v, _finite(v) and v >= 0, "a finite number >= 0")
     _validate_packing(cfg.packing)
     if plan and it.force != 0.0 and not it.enabled:
+        # stacklevel 1: one location, so Python's default filter shows it once per process
         warnings.warn(f"intruder.force = {it.force!r} has no effect: intruder.enabled = false",
-                      UserWarning, stacklevel=3)
+                      UserWarning, stacklevel=1)
+
+
+def check_run_plan(cfg: Config) -> None:
+    """Checks for a run made of run.equilibration + run.duration sampled every
+    run.sample_interval (`evmd run`, ensemble members), not for configs read back from files:
+    the sampled part must hold a sample."""
+    r = cfg.run
+    if 0 < r.duration < r.sample_interval:
+        raise ConfigError(
+            f"run.sample_interval = {r.sample_interval!r} is longer than run.duration = "
+            f"{r.duration!r}: the sampled part would hold no sample; allowed: "
+            f"0 < sample_interval <= duration")
 
 
 def _validate_packing(p: Packing) -> None:

@@ -21,7 +21,7 @@ import numpy as np
 
 from . import __version__
 from .analysis import ensemble_mean
-from .config import Config, ConfigError, as_config
+from .config import Config, ConfigError, as_config, check_run_plan
 from .observables import ObservableRecorder
 from .simulation import Simulation
 from .summary import summarize
@@ -44,6 +44,7 @@ def member_seed(root_seed: int, member: int) -> np.random.SeedSequence:
 def run_member(config: dict, root_seed: int, member: int) -> dict:
     """Run one ensemble member in memory; return its summary plus provenance."""
     cfg = as_config(config)
+    check_run_plan(cfg)
     sim = Simulation(cfg, seed=member_seed(root_seed, member))
     rec = sim.add_operation(ObservableRecorder(cfg.run.sample_interval))
     sim.run(until=sim.time + cfg.run.equilibration + cfg.run.duration)
@@ -75,7 +76,9 @@ def grid_configs(base: dict, grid: dict) -> list[dict]:
         cfg = Config.from_dict(base).to_dict()
         for k, v in zip(keys, values):
             _set(cfg, k, v)
-        out.append(Config.from_dict(cfg).to_dict())  # validate every point up front
+        point = Config.from_dict(cfg)  # validate every point up front
+        check_run_plan(point)
+        out.append(point.to_dict())
     return out
 
 
@@ -98,14 +101,21 @@ def _get(rec: dict, dotted: str):
     return rec["config"][sec][key]
 
 
+def _hashable(v):
+    return tuple(_hashable(x) for x in v) if isinstance(v, list) else v
+
+
 def table(records: list[dict], keys: list[str], observable: str) -> list[dict]:
-    """Ensemble mean and sem of ``observable`` per combination of ``keys``."""
+    """Ensemble mean and sem of ``observable`` per combination of ``keys``, in the order the
+    combinations first appear in ``records`` (the grid's order; values may be lists, or of
+    mixed types such as "enskog" and 2.0)."""
     groups: dict = {}
     for r in records:
         # a key some members lack (no intruder at this grid point) counts as None: no value
-        groups.setdefault(tuple(_get(r, k) for k in keys), []).append(r.get(observable))
+        combo = tuple(_hashable(_get(r, k)) for k in keys)
+        groups.setdefault(combo, ([_get(r, k) for k in keys], []))[1].append(r.get(observable))
     rows = []
-    for combo, values in sorted(groups.items()):
+    for combo, values in groups.values():
         e = ensemble_mean(values)
         rows.append({**dict(zip(keys, combo)), observable: e.mean, f"{observable}_sem": e.sem,
                      "members": e.n_blocks})

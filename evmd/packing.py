@@ -207,7 +207,8 @@ def _growth_world(pos, vel, radii, masses, pinned, large, box, w_min):
             raise ConfigError(
                 f"box length L{axis} = {length:.4g} holds {nc} cell(s) of width >= {w_min:.4g}; "
                 f"the compression needs at least {need} on a periodic axis for {what} "
-                f"(increase system.n, now {n}, or change system.aspect_ratio)")
+                f"(increase system.n, now {n - int(np.sum(large))}, or change "
+                f"system.aspect_ratio)")
     pf = L.rows(n, L.NF, np.float64)
     pf[:, L.X:L.Z + 1] = pos
     pf[:, L.UX:L.UZ + 1] = vel

@@ -109,7 +109,7 @@ class ProgressReporter:
 
     def _line(self, t, events, rate, now, final=False):
         span = max(self.t_end - self.t_start, 1e-300)
-        frac = min(max((t - self.t_start) / span, 0.0), 1.0)
+        frac = min(max((t - self.t_start) / span, 0.0), 1.0) if self.t_end > self.t_start else 1.0
         if final:
             tail = f"done in {now - self._t0:.1f} s"  # compilation included: the wall time
         else:

@@ -28,7 +28,7 @@ from pathlib import Path
 
 from . import __version__
 from .checkpoint import remove_stale_tmp
-from .config import Config, ConfigError, as_config
+from .config import Config, ConfigError, as_config, check_run_plan
 from .io import RUN_FILE, ObservableLog, RunData, RunFile, RunFileError, read_resume_point
 from .observables import sample
 from .progress import ProgressReporter
@@ -190,6 +190,7 @@ def run(config, out_dir, seed: int | None = None, overwrite: bool = False,
     path of the run file; read it with ``RunData(out_dir)``.
     """
     cfg = as_config(config)
+    check_run_plan(cfg)
     out = Path(out_dir)
     _check_out_dir(out, overwrite)
     sim = Simulation(cfg, seed=seed)  # the start state, [system] initial included, is checked here

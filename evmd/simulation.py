@@ -124,7 +124,7 @@ def derive(cfg: Config, state: State) -> Derived:
                 f"box length L{axis} = {length:.4g} holds {nc} cell(s) of width >= {w_min:.4g}; "
                 f"a periodic axis needs at least {need} for {what} ({need} = 2 x "
                 f"{(need - 2) // 2} + 2 cells, so that the minimum image of every pair that can "
-                f"touch is unambiguous); increase system.n (now {state.n}, at packing "
+                f"touch is unambiguous); increase system.n (now {int(fluid.sum())}, at packing "
                 f"fraction {state.packing_fraction:.4g}) or change system.aspect_ratio/cell_size")
     winx, winz = windows
     n = state.n

@@ -36,26 +36,67 @@ def test_numpy_scalars_are_accepted_as_the_numbers_they_are():
         Config.from_dict({"intruder": {"enabled": np.int64(1)}})
 
 
-def test_sample_interval_longer_than_the_duration_is_refused():
-    with pytest.raises(ConfigError, match=r"run.sample_interval = 5.0 is longer than "
-                                          r"run.duration = 1.0.*sample_interval <= duration"):
-        Config.from_dict({"run": {"duration": 1.0, "sample_interval": 5.0}})
-    Config.from_dict({"run": {"duration": 0.0, "sample_interval": 5.0}})  # nothing sampled
+def test_sample_interval_longer_than_the_duration_is_refused(tmp_path):
+    """Where a run is planned from run.duration (evmd.run, ensemble members, sweep grids); a
+    config alone, or one read back from an older run file, is not refused."""
+    bad = {**SMALL, "run": {"duration": 1.0, "sample_interval": 5.0}}
+    msg = r"run.sample_interval = 5.0 is longer than run.duration = 1.0.*sample_interval <= duration"
+    with pytest.raises(ConfigError, match=msg):
+        evmd.run(bad, tmp_path / "r")
+    assert not (tmp_path / "r").exists()
+    from evmd.ensemble import grid_configs
+    with pytest.raises(ConfigError, match=msg):
+        grid_configs(bad, {"dynamics.restitution": [0.9]})
+    Config.from_dict(bad)
+    evmd.run({**SMALL, "run": {"duration": 0.0, "sample_interval": 5.0}}, tmp_path / "r0")
 
 
-def test_stored_configs_are_read_back_without_the_checks_between_values():
-    """Run files written before a check between values existed stay readable."""
-    d = Config().to_dict()
-    d["run"].update(duration=1.0, sample_interval=5.0)
-    assert Config.from_dict(d, stored=True).run.sample_interval == 5.0
-    d["run"]["sample_interval"] = -1.0  # a value out of its own range is refused still
-    with pytest.raises(ConfigError, match="run.sample_interval"):
-        Config.from_dict(d, stored=True)
+def test_checkpoint_of_a_config_sampled_more_sparsely_than_its_duration_restores():
+    """Run files written before the check (duration 0.05, samples every 0.1) stay resumable."""
+    sim = Simulation({**SMALL, "run": {"duration": 0.05, "sample_interval": 0.1}})
+    sim.run(until=0.3)
+    back = Simulation.from_checkpoint(sim.checkpoint())
+    back.run(until=0.6)
+    sim.run(until=0.6)
+    assert np.array_equal(back.positions, sim.positions)
+
+
+def test_config_objects_are_coerced_like_dicts():
+    c = Config()
+    c.system.n = np.int64(50)
+    c.intruder.position = np.array([3.0, 4.0])
+    c2 = evmd.config.as_config(c)
+    assert type(c2.system.n) is int and c2.intruder.position == [3.0, 4.0]
+
+
+def test_commented_toml_reads_back_for_any_string_and_numpy_values():
+    import tomllib
+
+    from evmd.config import to_toml
+    c = Config.from_dict({"system": {"initial": 'x\U0001F600 "q" \\ \t\x7f\x01 é.h5'}})
+    c.system.packing_fraction = np.float64(0.3)
+    back = tomllib.loads(to_toml(c))
+    assert back["system"]["initial"] == c.system.initial
+    assert back["system"]["packing_fraction"] == 0.3
+
+
+def test_sweep_table_groups_list_and_mixed_type_values_in_grid_order():
+    from evmd.ensemble import table
+    recs = [{"config": {"intruder": {"position": p}, "driving": {"frequency": f}}, "x": x}
+            for p, f, x in [([10.0, 10.0], "enskog", 1.0), ([10.0, 10.0], "enskog", 3.0),
+                            ([20.0, 10.0], 2.0, 5.0), ("center", 2.0, 7.0)]]
+    rows = table(recs, ["intruder.position", "driving.frequency"], "x")
+    assert [(r["intruder.position"], r["driving.frequency"], r["x"], r["members"])
+            for r in rows] == [([10.0, 10.0], "enskog", 2.0, 2), ([20.0, 10.0], 2.0, 5.0, 1),
+                               ("center", 2.0, 7.0, 1)]
 
 
 def test_force_on_a_disabled_intruder_warns():
     with pytest.warns(UserWarning, match="intruder.force = 5.0 has no effect"):
         Config.from_dict({"intruder": {"force": 5.0}})
+    with warnings.catch_warnings():  # not when read back from a run file
+        warnings.simplefilter("error")
+        Config.from_dict({"intruder": {"force": 5.0}}, stored=True)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         Config.from_dict({"intruder": {"force": 5.0, "enabled": True}})
@@ -94,6 +135,9 @@ def test_run_arguments_name_what_is_wrong():
 def test_too_few_particles_names_system_n():
     with pytest.raises(ConfigError, match=r"increase system.n \(now 2, at packing fraction"):
         Simulation({"system": {"n": 2, "packing_fraction": 0.3}})
+    with pytest.raises(ConfigError, match=r"increase system.n \(now 20, at"):  # intruder excluded
+        Simulation({"system": {"n": 20, "packing_fraction": 0.5},
+                    "intruder": {"enabled": True, "radius": 10.0}})
 
 
 @pytest.fixture(scope="module")

@@ -60,6 +60,9 @@ def test_grid_values_json_where_json_else_string():
     assert g["driving.kind"] == ["none", "single"]
     assert g["system.boundary"] == ["walls", "periodic-x"]
     assert g["a.b"] == [True, False, None, 1e-3, [1, 2], 0.5, -2]
+    g = _parse_grid(["dynamics.collapse_guard=tc, none", "intruder.position=[1, 2], center"])
+    assert g == {"dynamics.collapse_guard": ["tc", "none"],  # spaces after commas are ignored
+                 "intruder.position": [[1, 2], "center"]}
 
 
 def test_sweep_over_string_values(tiny_toml):
