@@ -23,7 +23,7 @@ from .io import RunData, RunFileError
 from .runner import RunBusyError, RunExistsError, RunWriteError
 from .runner import resume as resume_run, run as run_config
 from .simulation import SimulationError
-from .summary import KEYS as SUMMARY_KEYS, format_table, summarize
+from .summary import KEYS as SUMMARY_KEYS, format_table, sem_key, summarize
 
 # no rich markup: help texts hold units and sections in brackets ([time], [packing])
 app = typer.Typer(add_completion=False, no_args_is_help=True, rich_markup_mode=None,
@@ -225,8 +225,7 @@ def _parse_grid(items):
 def _check_observables(observables) -> None:
     """Each --observable must be a summary key (summary.KEYS) or the sem of one, checked
     before any member runs."""
-    sems = {k.replace("_mean", "") + "_sem" if k.endswith("_mean") else k + "_sem"
-            for k in SUMMARY_KEYS}
+    sems = {sem_key(k) for k in SUMMARY_KEYS}
     for obs in observables:
         if obs not in SUMMARY_KEYS and obs not in sems:
             raise ConfigError(f"--observable = {obs!r} is not a summary key; allowed: "

@@ -65,6 +65,12 @@ NOT_APPLICABLE = {
 }
 
 
+def sem_key(key: str) -> str:
+    """The key of the standard error of ``key``: temperature_mean -> temperature_sem,
+    mobility -> mobility_sem."""
+    return key[:-len("_mean")] + "_sem" if key.endswith("_mean") else key + "_sem"
+
+
 def summarize(run) -> dict:
     """Summary dict of a RunData (or anything with .observables, .config, .counters,
     .wall_seconds, .derived): the keys of ``KEYS`` (units and meanings there), means with
@@ -138,9 +144,9 @@ def format_table(summary: dict) -> str:
     for k, v in summary.items():
         if k.endswith("_sem"):
             continue
-        sem_key = k.replace("_mean", "") + "_sem" if k.endswith("_mean") else k + "_sem"
-        if sem_key in summary and summary[sem_key] is not None and v is not None:
-            text = f"{v:.6g} +- {summary[sem_key]:.2g}"
+        sk = sem_key(k)
+        if sk in summary and summary[sk] is not None and v is not None:
+            text = f"{v:.6g} +- {summary[sk]:.2g}"
         elif v is None:
             text = f"n/a: {NOT_APPLICABLE[k]}" if k in NOT_APPLICABLE else "n/a"
         elif isinstance(v, float):
