@@ -196,19 +196,9 @@ def _growth_world(pos, vel, radii, masses, pinned, large, box, w_min):
     n = len(radii)
     ncx = _cells_along(box.lx, w_min)
     ncz = _cells_along(box.lz, w_min)
-    from .simulation import _window_and_cells_needed  # the engine's rule, one place
+    from .simulation import cell_windows  # the engine's rule, one place
 
-    win = []
-    for axis, nc, length, periodic in (("x", ncx, box.lx, box.periodic_x),
-                                       ("z", ncz, box.lz, box.periodic_z)):
-        w, need, what = _window_and_cells_needed(radii, large, length / nc)
-        win.append(w)
-        if periodic and nc < need:
-            raise ConfigError(
-                f"box length L{axis} = {length:.4g} holds {nc} cell(s) of width >= {w_min:.4g}; "
-                f"the compression needs at least {need} on a periodic axis for {what} "
-                f"(increase system.n, now {n - int(np.sum(large))}, or change "
-                f"system.aspect_ratio)")
+    win = cell_windows(radii, large, box, ncx, ncz, w_min, "the compression, on a periodic axis,")
     pf = L.rows(n, L.NF, np.float64)
     pf[:, L.X:L.Z + 1] = pos
     pf[:, L.UX:L.UZ + 1] = vel

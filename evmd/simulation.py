@@ -113,20 +113,7 @@ def derive(cfg: Config, state: State) -> Derived:
     box = state.box
     ncx = _cells_along(box.lx, w_min)
     ncz = _cells_along(box.lz, w_min)
-    large = state.species == INTRUDER
-    windows = []
-    for axis, nc, length, periodic in (("x", ncx, box.lx, box.periodic_x),
-                                       ("z", ncz, box.lz, box.periodic_z)):
-        win, need, what = _window_and_cells_needed(state.radii, large, length / nc)
-        windows.append(win)
-        if periodic and nc < need:
-            raise ConfigError(
-                f"box length L{axis} = {length:.4g} holds {nc} cell(s) of width >= {w_min:.4g}; "
-                f"a periodic axis needs at least {need} for {what} ({need} = 2 x "
-                f"{(need - 2) // 2} + 2 cells, so that the minimum image of every pair that can "
-                f"touch is unambiguous); increase system.n (now {int(fluid.sum())}, at packing "
-                f"fraction {state.packing_fraction:.4g}) or change system.aspect_ratio/cell_size")
-    winx, winz = windows
+    winx, winz = cell_windows(state.radii, ~fluid, box, ncx, ncz, w_min, "a periodic axis")
     n = state.n
     v_th = math.sqrt(cfg.driving.temperature / masses.min())
     rate = n * (omega / 2 + f_dr * (kind != "none") + 4.0 * v_th / w_min)
@@ -134,6 +121,26 @@ def derive(cfg: Config, state: State) -> Derived:
         rate += 1.0 / force_dt
     return Derived(box.lx, box.lz, n, eta, omega, m_eff, kind, f_dr if kind != "none" else 0.0,
                    p_dr, force_dt, ncx, ncz, box.lx / ncx, box.lz / ncz, winx, winz, rate)
+
+
+def cell_windows(radii, large, box, ncx, ncz, w_min, who):
+    """(winx, winz): the window of a large particle along each axis of an ncx x ncz grid;
+    ConfigError if a periodic axis has fewer cells than _window_and_cells_needed asks. ``who``
+    names what needs them in the message ("a periodic axis", "the compression")."""
+    windows = []
+    for axis, nc, length, periodic in (("x", ncx, box.lx, box.periodic_x),
+                                       ("z", ncz, box.lz, box.periodic_z)):
+        win, need, what = _window_and_cells_needed(radii, large, length / nc)
+        windows.append(win)
+        if periodic and nc < need:
+            eta = np.pi * float(np.sum(np.asarray(radii) ** 2)) / box.area
+            raise ConfigError(
+                f"box length L{axis} = {length:.4g} holds {nc} cell(s) of width >= {w_min:.4g}; "
+                f"{who} needs at least {need} for {what} ({need} = 2 x {(need - 2) // 2} + 2 "
+                f"cells, so that the minimum image of every pair that can touch is "
+                f"unambiguous); increase system.n (now {len(radii) - int(np.sum(large))}, at "
+                f"packing fraction {eta:.4g}) or change system.aspect_ratio/cell_size")
+    return windows[0], windows[1]
 
 
 def _window_and_cells_needed(radii, large, width):
