@@ -33,7 +33,6 @@ import sys
 import tempfile
 import time
 
-
 from evmd import Simulation
 
 
@@ -132,11 +131,11 @@ def _best_alternated(sims, dur, repeat):
 def aged_labels(n, eta, age, repeat=3):
     """What renumbering during a run would gain: one elastic state aged for ``age`` [time]
     from the generated (Morton) numbering, then run with its aged numbering, renumbered
-    along the Morton curve (evmd.state.spatially_ordered) and with random labels; best
+    along the Morton curve (evmd.init.placement.spatially_ordered) and with random labels; best
     collisions/s of each, alternated."""
     import numpy as np
 
-    from evmd.state import spatially_ordered
+    from evmd.init.placement import spatially_ordered
 
     cfg = case_config(n, eta, 1.0, 0.0)
     base = Simulation(cfg)
@@ -325,7 +324,7 @@ def main():
     for n in ns[:2]:
         cases.append(("driven+intruder F=10", n, 0.7,
                       case_config(n, 0.7, 0.9, 1.0, intruder_force=10.0, boundary="periodic-x")))
-    # the paper's density (compressed start states, evmd.packing); N = 20000
+    # the paper's density (compressed start states, evmd.init.packing); N = 20000
     for label, eps, gamma, force, boundary in (
             ("elastic", 1.0, 0.0, None, "periodic"),
             ("eps0.9 g1 kicks", 0.9, 1.0, None, "periodic"),

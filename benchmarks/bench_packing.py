@@ -7,7 +7,7 @@
     python benchmarks/bench_packing.py --prefetch-ab 50000  # start state to eta 0.8 with
                                                        # prefetching off / automatic, alternating
 
-Table 1 (compression): wall time of evmd.packing.compress (random placement + growth loop,
+Table 1 (compression): wall time of evmd.init.packing.compress (random placement + growth loop,
 compilation excluded by a warm-up), events, collisions, events/s, the LS reduced pressure at
 the end, psi_6 (local <|psi_6|>, global |<psi_6>|) of the compressed state.
 Table 2 (engine): collisions/s of evmd.Simulation started from a compressed and equilibrated
@@ -26,9 +26,9 @@ import time
 import numpy as np
 
 from evmd import Simulation
+from evmd.analysis.structure import BondOrientationalOrder
 from evmd.config import Config, ConfigError
-from evmd.packing import compress, equilibrate
-from evmd.structure import BondOrientationalOrder
+from evmd.init.packing import compress, equilibrate
 
 CASES = [
     # n, eta, boundary, aspect, intruder
@@ -59,7 +59,7 @@ def warm_up():
 
 
 def compression_table(rates, seed):
-    print(f"# compression (evmd.packing.compress), seed {seed}, {_load()}")
+    print(f"# compression (evmd.init.packing.compress), seed {seed}, {_load()}")
     print(f"{'N':>6} {'eta':>5} {'boundary':>10} {'Lx:Lz':>5} {'intr':>6} {'rate':>7} "
           f"{'wall_s':>7} {'events':>10} {'colls':>10} {'Mev/s':>6} {'Z_end':>8} "
           f"{'psi6_loc':>8} {'psi6_glob':>9}")
@@ -105,7 +105,7 @@ def psi6_table(seed, n=20000):
     elastic equilibration)."""
     import math
 
-    from evmd.state import Box, State
+    from evmd.model.state import Box, State
 
     print(f"# psi_6 (6 nearest neighbours), N = {n}, {_load()}")
     print(f"{'sample':>44} {'psi6_loc':>8} {'psi6_glob':>9}")
@@ -163,7 +163,7 @@ def prefetch_ab(n, seed, rounds=2):
     """CPU time of the dense start state (compression to eta = 0.8 and equilibration) with the
     kernels' prefetching off and at its automatic level, alternately in one process."""
     import evmd.kernels.layout as L
-    from evmd.packing import start_state
+    from evmd.init.packing import start_state
 
     cfg = Config.from_dict({"system": {"n": n, "packing_fraction": 0.8}, "run": {"seed": seed}})
     auto = L.prefetch_level

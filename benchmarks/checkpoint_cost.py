@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 
 import evmd
-from evmd.io import ObservableLog, RunFile, read_resume_point
-from evmd.trajectory import TrajectoryWriter
+from evmd.io.runfile import ObservableLog, RunFile, read_resume_point
+from evmd.io.trajectory import TrajectoryWriter
 
 
 def measure(n, n_samples, repeat=5):

@@ -1,7 +1,7 @@
 """Analysis shared by both codes: the same functions get evmd's arrays and LAMMPS's.
 
 Inputs are evmd's conventions: observables as dicts of 1-D arrays named as in
-evmd.observables (time, temperature, intruder_x, ...) and frames as (time, positions (N, 2),
+evmd.operations.sampler (time, temperature, intruder_x, ...) and frames as (time, positions (N, 2),
 velocities (N, 2), masses (N,), species (N,)) in evmd's (x, z) axes.
 
 * stationary temperature: time mean over t >= t_eq, sem by blocking (evmd.analysis.mean_sem);
@@ -19,8 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from evmd.analysis import Estimate, ensemble_mean, mean_sem, rate_estimate
-from evmd.state import INTRUDER
+from evmd.analysis.statistics import Estimate, ensemble_mean, mean_sem, rate_estimate
+from evmd.model.state import INTRUDER
 
 FLOOR = 0.1
 

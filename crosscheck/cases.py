@@ -14,15 +14,14 @@ from pathlib import Path
 import numpy as np
 
 import evmd
-from evmd.analysis import Estimate, ensemble_mean
-
-from . import analysis as A
-from . import runner
-from .contact import ContactModel, thermal_max_speed
-from .driving import KickLaw, langevin_temperature
-from .evmd_side import run_evmd
-from .readback import read_frames
-from .states import NeedsDenseState, equilibrated_state
+from crosscheck import analysis as A
+from crosscheck import runner
+from crosscheck.contact import ContactModel, thermal_max_speed
+from crosscheck.driving import KickLaw, langevin_temperature
+from crosscheck.evmd_side import run_evmd
+from crosscheck.readback import read_frames
+from crosscheck.states import NeedsDenseState, equilibrated_state
+from evmd.analysis.statistics import Estimate, ensemble_mean
 
 CASES = ("temperature", "mobility", "front")
 

@@ -13,11 +13,10 @@ from typing import Optional
 
 import typer
 
+from crosscheck.cases import CASES, RUNNERS
+from crosscheck.lammps_env import LammpsUnavailable
+from crosscheck.runner import LammpsRunError
 from evmd.config import ConfigError
-
-from .cases import CASES, RUNNERS
-from .lammps_env import LammpsUnavailable
-from .runner import LammpsRunError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Cross-check evmd (hard disks) against LAMMPS soft granular disks.")
@@ -41,7 +40,7 @@ def run(case: str = typer.Argument(..., help=f"one of: {', '.join(CASES)}"),
                                               "(default: the repository's lammps_inputs/)"),
         overwrite: bool = typer.Option(False, help="replace an existing report in --out")):
     """Run one comparison and write OUT/report.json, OUT/report.md and plots."""
-    from . import report
+    from crosscheck import report
 
     if case not in CASES:
         _fail(f"case {case!r} unknown; allowed: {', '.join(CASES)}")
@@ -65,7 +64,7 @@ def run(case: str = typer.Argument(..., help=f"one of: {', '.join(CASES)}"),
 @app.command()
 def info():
     """Show where LAMMPS, its binary and the inputs are."""
-    from . import lammps_env as le
+    from crosscheck import lammps_env as le
 
     try:
         lmp = le.new_lammps()

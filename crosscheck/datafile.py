@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from evmd.state import State
+from evmd.model.state import State
 
 N_TYPES = 3
 BOUNDARY_FLAGS = {"periodic": ("p", "p"), "periodic-x": ("p", "f"), "walls": ("f", "f")}

@@ -7,7 +7,7 @@ import time as _time
 from dataclasses import dataclass, field
 
 import evmd
-from evmd.state import State
+from evmd.model.state import State
 
 
 class _Frames:

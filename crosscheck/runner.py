@@ -23,12 +23,11 @@ from pathlib import Path
 
 import numpy as np
 
-from evmd.state import State
-
-from . import lammps_env
-from .contact import ContactModel
-from .datafile import state_variables, write_data
-from .driving import KickLaw
+from crosscheck import lammps_env
+from crosscheck.contact import ContactModel
+from crosscheck.datafile import state_variables, write_data
+from crosscheck.driving import KickLaw
+from evmd.model.state import State
 
 DRIVINGS = ("none", "kicks", "langevin")
 OBS_COLUMNS = ("temperature", "temperature_small", "temperature_big", "momentum_x",
@@ -127,7 +126,7 @@ def _cmdargs(variables: dict) -> list[str]:
 
 
 def read_observables(path, dt: float, t0: float = 0.0) -> dict:
-    """obs.txt (fix ave/time) -> dict of float64 arrays named as evmd.observables."""
+    """obs.txt (fix ave/time) -> dict of float64 arrays named as evmd.operations.sampler."""
     a = np.loadtxt(path, comments="#", ndmin=2)
     if a.shape[1] != 1 + len(OBS_COLUMNS):
         raise LammpsRunError(f"{path}: {a.shape[1]} columns, expected {1 + len(OBS_COLUMNS)}")

@@ -1,7 +1,7 @@
 """Start states for the comparisons: evmd's own, equilibrated by evmd, then given to both codes.
 
 * ``evmd.Simulation(cfg, seed).state``: random placement, melted lattice up to 0.70, and
-  Lubachevsky-Stillinger compression beyond (evmd.packing, issue 4); ``initial`` hands a
+  Lubachevsky-Stillinger compression beyond (evmd.init.packing, issue 4); ``initial`` hands a
   prepared ensemble file (`evmd prepare`) to evmd as ``[system] initial`` (replica r takes
   ``member = r``).
 * if evmd cannot build a dense state (compression failed), NeedsDenseState: the cases report
@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import evmd
 from evmd.config import ConfigError
-from evmd.packing import LATTICE_LIMIT
-from evmd.state import State
+from evmd.init.packing import LATTICE_LIMIT
+from evmd.model.state import State
 
 
 class NeedsDenseState(RuntimeError):

@@ -12,14 +12,15 @@ R_s = 1 (small-disk radius), m_s = 1 (small-disk mass), k_B T = 1 at the referen
 
 __version__ = "0.1.0"
 
-from . import analysis, theory  # noqa: E402
-from .config import Config, ConfigError, load_config  # noqa: E402
-from .io import RunData, RunFileError  # noqa: E402
-from .observables import ObservableRecorder  # noqa: E402
-from .runner import RunExistsError, resume, run  # noqa: E402
-from .simulation import Simulation, SimulationError  # noqa: E402
-from .state import Box, State  # noqa: E402
-from .summary import summarize  # noqa: E402
+from evmd import analysis  # noqa: E402
+from evmd.analysis.summary import summarize  # noqa: E402
+from evmd.config import Config, ConfigError, load_config  # noqa: E402
+from evmd.io.runfile import RunData, RunFileError  # noqa: E402
+from evmd.jobs.run import RunExistsError, resume, run  # noqa: E402
+from evmd.model import theory  # noqa: E402
+from evmd.model.state import Box, State  # noqa: E402
+from evmd.operations.sampler import ObservableRecorder  # noqa: E402
+from evmd.simulation import Simulation, SimulationError  # noqa: E402
 
 __all__ = [
     "Box", "Config", "ConfigError", "ObservableRecorder", "RunData", "RunExistsError",

@@ -1,5 +1,5 @@
 """``python -m evmd`` = the ``evmd`` command."""
 
-from .cli import main
+from evmd.cli import main
 
 main()

@@ -17,13 +17,15 @@ from typing import Optional
 
 import typer
 
-from .checkpoint import CheckpointError
-from .config import ConfigError, Config, load_config, to_toml
-from .io import RunData, RunFileError
-from .runner import RunBusyError, RunExistsError, RunWriteError
-from .runner import resume as resume_run, run as run_config
-from .simulation import SimulationError
-from .summary import KEYS as SUMMARY_KEYS, format_table, sem_key, summarize
+from evmd.analysis.summary import KEYS as SUMMARY_KEYS
+from evmd.analysis.summary import format_table, sem_key, summarize
+from evmd.config import Config, ConfigError, load_config, to_toml
+from evmd.io.checkpoint import CheckpointError
+from evmd.io.runfile import RunData, RunFileError
+from evmd.jobs.run import RunBusyError, RunExistsError, RunWriteError
+from evmd.jobs.run import resume as resume_run
+from evmd.jobs.run import run as run_config
+from evmd.simulation import SimulationError
 
 # no rich markup: help texts hold units and sections in brackets ([time], [packing])
 app = typer.Typer(add_completion=False, no_args_is_help=True, rich_markup_mode=None,
@@ -111,7 +113,7 @@ def prepare_cmd(config: Path = typer.Argument(..., help="TOML config of the runs
                 overwrite: bool = typer.Option(False, help="replace an ensemble in --out"),
                 quiet: bool = typer.Option(False, "--quiet", "-q", help="no per-member lines")):
     """Compress and equilibrate K start states into OUT/prepared.h5 ([packing] settings)."""
-    from .prepare import PreparedExistsError, prepare
+    from evmd.jobs.prepare import PreparedExistsError, prepare
 
     def report(k, info):
         c = info["compression"]
@@ -161,7 +163,7 @@ def plot_cmd(run_dir: Path = typer.Argument(..., help="run directory (or run.h5)
              out: Optional[Path] = typer.Option(None, "--out", "-o",
                                                 help="directory for the PNGs (default DIR/plots)")):
     """Write PNG figures of temperature, momentum and intruder motion against time."""
-    from .plotting import plot_run
+    from evmd.analysis.plotting import plot_run
     try:
         for p in plot_run(run_dir, out):
             typer.echo(str(p))
@@ -176,7 +178,7 @@ def export_cmd(run_dir: Path = typer.Argument(..., help="run directory (or run.h
                unwrapped: bool = typer.Option(False, help="write unwrapped xu yu zu instead of "
                                                           "wrapped x y z with images ix iy iz")):
     """Export the trajectory (or the final state) for OVITO, VMD, MDAnalysis."""
-    from .export import FORMATS, lammps_dump
+    from evmd.io.export import FORMATS, lammps_dump
     try:
         if to not in FORMATS:
             raise ConfigError(f"--to = {to!r} is not allowed; allowed: {' | '.join(FORMATS)}")
@@ -266,7 +268,7 @@ def sweep_cmd(config: Optional[Path] = typer.Argument(None, help="base TOML conf
     """Ensemble over a parameter grid; prints a markdown table of ensemble means +- sem."""
     from concurrent.futures import ProcessPoolExecutor
 
-    from .ensemble import grid_configs, sweep, table
+    from evmd.jobs.ensemble import grid_configs, sweep, table
     try:
         base = load_config(config).to_dict() if config is not None else Config().to_dict()
         g = _parse_grid(grid)

@@ -154,7 +154,7 @@ class Output:
 
 @dataclass
 class Packing:
-    """[packing] dense start states by compression (evmd.packing, `evmd prepare`)."""
+    """[packing] dense start states by compression (evmd.init.packing, `evmd prepare`)."""
 
     protocol: str = "lubachevsky-stillinger"
     """compression protocol: "lubachevsky-stillinger" (event-driven growth of all radii)"""

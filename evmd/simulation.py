@@ -22,17 +22,16 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from . import theory
-from .checkpoint import check_layout
-from .config import Config, ConfigError, as_config
-from .interrupt import InterruptGuard
-from .kernels import calendar
-from .kernels import engine
-from .kernels.dynamics import s_of_t
-from .kernels import layout as L
-from .kernels.layout import ST_BUDGET, ST_DONE, ST_NAN, ST_WATCHDOG, Params, World
-from .kernels.measure import min_gap as _min_gap
-from .state import INTRUDER, State
+from evmd.config import Config, ConfigError, as_config
+from evmd.interrupt import InterruptGuard
+from evmd.io.checkpoint import check_layout
+from evmd.kernels import calendar, engine
+from evmd.kernels import layout as L
+from evmd.kernels.dynamics import s_of_t
+from evmd.kernels.layout import ST_BUDGET, ST_DONE, ST_NAN, ST_WATCHDOG, Params, World
+from evmd.kernels.measure import min_gap as _min_gap
+from evmd.model import theory
+from evmd.model.state import INTRUDER, State
 
 
 class SimulationError(RuntimeError):
@@ -185,7 +184,7 @@ class Simulation:
         SeedSequence (``SeedSequence(root).spawn(K)[k]``); its entropy and spawn key are kept
         as provenance (``seed``, ``spawn_key``).
     state : State, optional
-        Start state; default: ``evmd.packing.start_state`` (the file ``[system] initial``, or
+        Start state; default: ``evmd.init.packing.start_state`` (the file ``[system] initial``, or
         random placement, a lattice or Lubachevsky-Stillinger compression by packing
         fraction, with Maxwellian velocities at ``driving.temperature``).
     """
@@ -198,7 +197,7 @@ class Simulation:
         self.spawn_key = tuple(int(k) for k in seq.spawn_key)
         init_seq, loop_seq = seq.spawn(2)
         if state is None:
-            from .packing import start_state  # dense states come from the packing module
+            from evmd.init.packing import start_state  # dense states come from the packing module
             state = start_state(cfg, np.random.default_rng(init_seq))
         else:
             state = state.copy()
@@ -482,13 +481,13 @@ class Simulation:
     # ------------------------------------------------------------------ checkpoints
     def checkpoint(self, running=None) -> dict:
         """Everything needed to continue this simulation bitwise, as a dict of plain values and
-        array copies (written to HDF5 by evmd.checkpoint).
+        array copies (written to HDF5 by evmd.io.checkpoint).
 
         Valid only where all particle clocks are 0: between runs, or inside an operation (run()
         has just rebased). ``running``: the operation calling this from its ``__call__``; it has
         already acted at this time, so its next trigger index is stored one ahead.
         """
-        from . import __version__
+        from evmd import __version__
 
         if np.any(self.w.pf[:, L.SCLOCK] != 0.0):
             raise RuntimeError("checkpoint() needs a synchronised state (call it between runs or "
@@ -515,7 +514,7 @@ class Simulation:
         original). ``operations`` must be the same kinds with the same intervals, in the same
         order, as when the checkpoint was taken; they get their stored next trigger index.
         ``config`` replaces the stored one (only [run]/[output] may differ, e.g. a longer run)."""
-        from .state import Box
+        from evmd.model.state import Box
 
         check_layout(ckpt)
         sim = cls.__new__(cls)

@@ -11,7 +11,7 @@ import pytest
 
 import evmd
 from evmd import Config, ConfigError, Simulation, load_config
-from evmd.summary import KEYS, NOT_APPLICABLE, format_table, summarize
+from evmd.analysis.summary import KEYS, NOT_APPLICABLE, format_table, summarize
 
 SMALL = {"system": {"n": 60, "packing_fraction": 0.3}, "run": {"duration": 0.5,
                                                                "sample_interval": 0.1}}
@@ -44,7 +44,7 @@ def test_sample_interval_longer_than_the_duration_is_refused(tmp_path):
     with pytest.raises(ConfigError, match=msg):
         evmd.run(bad, tmp_path / "r")
     assert not (tmp_path / "r").exists()
-    from evmd.ensemble import grid_configs
+    from evmd.jobs.ensemble import grid_configs
     with pytest.raises(ConfigError, match=msg):
         grid_configs(bad, {"dynamics.restitution": [0.9]})
     Config.from_dict(bad)
@@ -81,7 +81,7 @@ def test_commented_toml_reads_back_for_any_string_and_numpy_values():
 
 
 def test_sweep_table_groups_list_and_mixed_type_values_in_grid_order():
-    from evmd.ensemble import table
+    from evmd.jobs.ensemble import table
     recs = [{"config": {"intruder": {"position": p}, "driving": {"frequency": f}}, "x": x}
             for p, f, x in [([10.0, 10.0], "enskog", 1.0), ([10.0, 10.0], "enskog", 3.0),
                             ([20.0, 10.0], 2.0, 5.0), ("center", 2.0, 7.0)]]

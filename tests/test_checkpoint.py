@@ -18,9 +18,9 @@ import numpy as np
 import pytest
 
 import evmd
-from evmd.checkpoint import CheckpointError, read_checkpoint, write_checkpoint
-from evmd.io import RunData
-from evmd.observables import ObservableRecorder
+from evmd.io.checkpoint import CheckpointError, read_checkpoint, write_checkpoint
+from evmd.io.runfile import RunData
+from evmd.operations.sampler import ObservableRecorder
 
 EVMD = [sys.executable, "-m", "evmd"]
 DRIVEN = {  # kicks and an intruder with force on, in each case

@@ -11,9 +11,9 @@ from typer.testing import CliRunner
 
 from evmd import Config
 from evmd.cli import app
-from evmd.io import write_states
-from evmd.packing import start_state
-from evmd.state import State
+from evmd.init.packing import start_state
+from evmd.io.runfile import write_states
+from evmd.model.state import State
 
 SMALL = {"system": {"n": 40, "packing_fraction": 0.3}, "run": {"duration": 0.2,
                                                                "sample_interval": 0.1}}
@@ -293,9 +293,9 @@ def test_second_writer_is_refused(tmp_path, finished_run):
 def test_write_failure_is_one_message_and_resumable(tmp_path, finished_run, monkeypatch):
     """A failing write (disk full) mid-run: one line, the last checkpoint stays readable and
     `evmd resume` finishes the run."""
-    import evmd.io
+    import evmd.io.runfile
     cfg_path, _ = finished_run
-    real, calls = evmd.io.atomic_h5, []
+    real, calls = evmd.io.runfile.atomic_h5, []
 
     def flaky(path):
         calls.append(path)
@@ -303,13 +303,13 @@ def test_write_failure_is_one_message_and_resumable(tmp_path, finished_run, monk
             raise OSError(28, "No space left on device")
         return real(path)
 
-    monkeypatch.setattr(evmd.io, "atomic_h5", flaky)
+    monkeypatch.setattr(evmd.io.runfile, "atomic_h5", flaky)
     cfg = tmp_path / "c.toml"
     cfg.write_text(toml(merged({"run": {"duration": 0.6}, "output": {"checkpoint_interval": 0.2}})))
     out = tmp_path / "out"
     assert_user_error(invoke(["run", cfg, "--out", out, "-q"]), "No space left on device",
                       "run.h5 holds the last checkpoint", f"evmd resume {out}")
-    monkeypatch.setattr(evmd.io, "atomic_h5", real)
+    monkeypatch.setattr(evmd.io.runfile, "atomic_h5", real)
     with h5py.File(out / "run.h5", "r") as h5:
         assert h5.attrs["time"] == 0.0 and not h5.attrs["complete"]
     res = invoke(["resume", out, "--no-summary", "-q"])

@@ -13,10 +13,10 @@ import pytest
 from typer.testing import CliRunner
 
 import evmd
-import evmd.ensemble
+import evmd.jobs.ensemble
 from evmd.cli import _parse_grid, app
 from evmd.config import ConfigError
-from evmd.ensemble import sweep
+from evmd.jobs.ensemble import sweep
 
 TINY = {"system": {"n": 100, "packing_fraction": 0.3},
         "run": {"duration": 0.5, "sample_interval": 0.1}}
@@ -48,7 +48,7 @@ def tiny_toml(tmp_path):
 def no_members(monkeypatch):
     """run_member replaced by a recorder: tests of checks made before any member runs."""
     calls = []
-    monkeypatch.setattr(evmd.ensemble, "run_member", lambda *a: calls.append(a) or {})
+    monkeypatch.setattr(evmd.jobs.ensemble, "run_member", lambda *a: calls.append(a) or {})
     return calls
 
 
@@ -84,11 +84,11 @@ def test_every_summary_key_is_an_allowed_observable(tiny_toml, monkeypatch):
            "dynamics": {"restitution": 0.9, "friction": 1.0},
            "intruder": {"enabled": True, "force": 2.0},
            "run": {"duration": 0.5, "sample_interval": 0.1}}
-    rec = evmd.ensemble.run_member(cfg, 0, 0)
+    rec = evmd.jobs.ensemble.run_member(cfg, 0, 0)
     keys = [k for k, v in rec.items() if isinstance(v, (int, float)) and not isinstance(v, bool)
             and k not in ("root_seed", "member")]
     assert "mobility" in keys and "temperature_sem" in keys
-    monkeypatch.setattr(evmd.ensemble, "run_member", lambda *a: rec)
+    monkeypatch.setattr(evmd.jobs.ensemble, "run_member", lambda *a: rec)
     res = invoke(["sweep", tiny_toml, "--members", 1] + [x for k in keys
                                                          for x in ("--observable", k)])
     assert res.exit_code == 0, (res.stderr, res.exception)
@@ -103,7 +103,7 @@ def test_sweep_out_directory_is_made_before_the_members(tiny_toml, tmp_path, mon
         seen.append(out.parent.is_dir())
         return {"temperature_mean": 1.0 + k, "config": cfg}
 
-    monkeypatch.setattr(evmd.ensemble, "run_member", member)
+    monkeypatch.setattr(evmd.jobs.ensemble, "run_member", member)
     res = invoke(["sweep", tiny_toml, "--members", 2, "--out", out])
     assert res.exit_code == 0, (res.stderr, res.exception)
     assert seen == [True, True]
@@ -173,7 +173,7 @@ def test_eta_does_not_count_compilation(tmp_path, monkeypatch):
 
     monkeypatch.setattr(evmd.Simulation, "_warm_up", slow_warm_up)
     buf = io.StringIO()
-    evmd.runner.run(dict(TINY, run={"duration": 1.0, "sample_interval": 0.1}), tmp_path / "r",
+    evmd.jobs.run.run(dict(TINY, run={"duration": 1.0, "sample_interval": 0.1}), tmp_path / "r",
                     quiet=False, progress_interval=0.0, stream=buf)
     lines = progress_lines(buf.getvalue())
     assert lines[0][3] == "-"  # not measured yet
@@ -183,9 +183,9 @@ def test_eta_does_not_count_compilation(tmp_path, monkeypatch):
 
 def test_resumed_progress_is_of_the_whole_run(tmp_path):
     d = tmp_path / "r"
-    evmd.runner.run(dict(TINY, run={"duration": 1.0, "sample_interval": 0.1}), d)
+    evmd.jobs.run.run(dict(TINY, run={"duration": 1.0, "sample_interval": 0.1}), d)
     buf = io.StringIO()
-    evmd.runner.resume(d, until=2.0, quiet=False, progress_interval=0.0, stream=buf)
+    evmd.jobs.run.resume(d, until=2.0, quiet=False, progress_interval=0.0, stream=buf)
     lines = progress_lines(buf.getvalue())
     assert len(lines) >= 10 and lines[0][0] >= 1.0 and lines[-1][:3] == (2.0, 2.0, 100.0)
     for t, t_end, pct, _ in lines:

@@ -19,14 +19,13 @@ import numpy as np
 import pytest
 
 import evmd
-from evmd.state import Box, State
-
 from crosscheck import analysis as A
 from crosscheck import runner
 from crosscheck.contact import ContactModel, contact_time, max_overlap, thermal_max_speed
 from crosscheck.datafile import write_data
 from crosscheck.driving import KickLaw, langevin_temperature
 from crosscheck.readback import read_frames, read_profiles
+from evmd.model.state import Box, State
 
 INPUTS = Path(__file__).resolve().parents[1] / "lammps_inputs"
 
@@ -282,8 +281,8 @@ def test_temperature_case_pipeline(tmp_path):
     """A tiny temperature case end to end, one lattice and one compressed start state:
     report.json has the documented layout and the LAMMPS/evmd/target entries; markdown and
     plot are written."""
-    from crosscheck.cases import TemperatureSpec, run_temperature
     from crosscheck import report
+    from crosscheck.cases import TemperatureSpec, run_temperature
 
     spec = TemperatureSpec(n=60, etas=(0.3, 0.8), eps=(0.9,), equilibration=1.0, relax=0.5,
                            measure=1.0, stiffness_point=(0.0, 0.0), langevin=False)

@@ -10,8 +10,9 @@ import math
 import numpy as np
 import pytest
 
-from evmd import ObservableRecorder, Simulation, theory
-from evmd.state import Box, State
+from evmd import ObservableRecorder, Simulation
+from evmd.model import theory
+from evmd.model.state import Box, State
 from tests.conftest import make_sim
 
 
@@ -157,7 +158,7 @@ def test_fluid_slows_the_intruder():
     sim.run(until=40.0)
     a = rec.arrays()
     sel = a["time"] >= 5
-    from evmd.analysis import rate_estimate
+    from evmd.analysis.statistics import rate_estimate
     v = rate_estimate(a["intruder_x"][sel], a["time"][sel])
     free = 10.0 / 4.0
     assert v.mean > 5 * v.sem          # it moves along F
@@ -179,7 +180,7 @@ def test_driven_temperature_meets_eq_7_when_dilute():
     sim.run(until=3.0)
     rec = sim.add_operation(ObservableRecorder(0.5))
     sim.run(until=103.0)
-    from evmd.analysis import mean_sem
+    from evmd.analysis.statistics import mean_sem
     est = mean_sem(rec.arrays()["temperature"])
     assert est.sem < 0.003
     assert abs(est.mean - 1.0) < 4 * est.sem, (est.mean, est.sem)
@@ -202,8 +203,8 @@ def test_kick_convention_rates(kind, friction):
 def _intruder_velocity(kick_interval_omega, members, duration):
     """Ensemble estimate of the stationary intruder velocity at eta = 0.5, gamma = 1,
     eps = 0.9, F = 5 with force kicks every kick_interval_omega / omega_E."""
-    from evmd.analysis import ensemble_mean
-    from evmd.ensemble import run_member
+    from evmd.analysis.statistics import ensemble_mean
+    from evmd.jobs.ensemble import run_member
     omega = theory.enskog_frequency(0.5, [1.0, 1.25], [1.0, 1.5625], [0.5, 0.5])
     cfg = {"system": {"n": 1000, "packing_fraction": 0.5, "boundary": "periodic-x",
                       "aspect_ratio": 0.5},

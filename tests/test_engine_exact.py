@@ -152,7 +152,8 @@ def _random_small_system(rng, n, boundary, intruder, eta):
     area = np.pi * np.sum(radii**2) / eta
     lz = math.sqrt(area)
     cfg_box = {"lx": lz, "lz": lz}
-    from evmd.state import Box, random_placement
+    from evmd.init.placement import random_placement
+    from evmd.model.state import Box
     box = Box(cfg_box["lx"], cfg_box["lz"], boundary)
     fixed = {len(radii) - 1: (0.5 * box.lx, 0.5 * box.lz)} if intruder else None
     pos = random_placement(radii, box, rng, fixed)
@@ -293,7 +294,8 @@ def test_small_periodic_box_has_no_missed_collisions():
     the colliding image and disks passed through each other (min_gap -0.99). The smallest box
     allowed now (4 cells per axis) keeps every gap >= 0 over thousands of collisions."""
     from evmd import ObservableRecorder
-    from evmd.state import random_placement, maxwell_velocities, Box, State
+    from evmd.init.placement import maxwell_velocities, random_placement
+    from evmd.model.state import Box, State
     for seed in range(5):
         rng = np.random.default_rng(seed)
         radii = np.array([1.0, 1.0, 1.25, 1.25, 1.0, 1.25])

@@ -8,9 +8,10 @@ import pytest
 
 import evmd
 from evmd.config import Config, ConfigError
-from evmd.io import write_states
-from evmd.packing import start_state
-from evmd.state import INTRUDER, spatial_order
+from evmd.init.packing import start_state
+from evmd.init.placement import spatial_order
+from evmd.io.runfile import write_states
+from evmd.model.state import INTRUDER
 
 
 @pytest.mark.parametrize("eta, dynamics, boundary", [
@@ -124,7 +125,7 @@ def test_prefetch_level_follows_the_l2_size():
 def test_prefetch_leaves_the_compression_unchanged(monkeypatch):
     """The LS growth loop prefetches like the engine; the compressed state is bit for bit
     the same with the prefetches off and at level 2."""
-    import evmd.packing as P
+    import evmd.init.packing as P
 
     cfg = Config.from_dict({"system": {"n": 400, "packing_fraction": 0.78}, "run": {"seed": 2}})
     states = []

@@ -16,14 +16,15 @@ import pytest
 from scipy.spatial import cKDTree
 
 import evmd
-from evmd import packing, prepare
+from evmd.analysis.structure import BondOrientationalOrder
 from evmd.config import Config, ConfigError
+from evmd.init import packing
+from evmd.init.placement import random_placement
+from evmd.jobs import prepare
 from evmd.kernels import growth
 from evmd.kernels import layout as L
-from evmd.state import Box, State, random_placement
-from evmd.structure import BondOrientationalOrder
+from evmd.model.state import Box, State
 from tests.lsref import LSReference
-
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -193,11 +194,11 @@ def test_growth_disk_entering_the_intruder_window_by_its_own_crossing_collides()
 def test_growth_conserves_momentum_periodic():
     """LS collisions conserve momentum (periodic box, no pinned disk): to round-off."""
     cfg = cfg_of(300, 0.6)
-    radii, masses, _ = evmd.state.composition(cfg)
-    box = evmd.state.make_box(cfg, radii)
+    radii, masses, _ = evmd.init.placement.composition(cfg)
+    box = evmd.init.placement.make_box(cfg, radii)
     rng = np.random.default_rng(1)
     pos = random_placement(radii * 0.8, box, rng)
-    vel = evmd.state.maxwell_velocities(masses, 1.0, rng)
+    vel = evmd.init.placement.maxwell_velocities(masses, 1.0, rng)
     none = np.zeros(len(radii), dtype=bool)
     w, cells = packing._growth_world(pos, vel, radii, masses, none, none, box, 2.5 * (1 + 1e-7))
     gp = growth.GrowthParams(lam0=0.8, rate=0.02, **cells)
@@ -239,7 +240,7 @@ def test_compress_overlap_free_and_exact(n, eta, boundary, aspect, intruder):
     if intruder is not None:
         k = state.intruder_index
         assert state.radii[k] == 2.0
-        want = evmd.state.intruder_position(cfg, state.box)
+        want = evmd.init.placement.intruder_position(cfg, state.box)
         np.testing.assert_allclose(state.positions[k], want, rtol=0, atol=1e-12)
     assert state.temperature() == pytest.approx(1.0, rel=1e-12)
 

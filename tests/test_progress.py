@@ -12,8 +12,8 @@ from typer.testing import CliRunner
 
 import evmd
 from evmd.cli import app
-from evmd.observables import ObservableRecorder
-from evmd.progress import ProgressReporter, simulated_time
+from evmd.operations.progress import ProgressReporter, simulated_time
+from evmd.operations.sampler import ObservableRecorder
 
 CFG = {"system": {"n": 80, "packing_fraction": 0.4, "boundary": "periodic-x"},
        "dynamics": {"restitution": 0.9, "friction": 1.0},

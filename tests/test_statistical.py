@@ -7,8 +7,9 @@ over independent seeds for ensembles), plus, where stated, the known accuracy of
 import numpy as np
 import pytest
 
-from evmd import ObservableRecorder, Simulation, theory
-from evmd.analysis import blocking_sem, rate_estimate
+from evmd import ObservableRecorder, Simulation
+from evmd.analysis.statistics import blocking_sem, rate_estimate
+from evmd.model import theory
 
 R = np.array([1.0, 1.25])
 M = np.array([1.0, 1.5625])

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from evmd import theory
+from evmd.model import theory
 
 R = [1.0, 1.25]
 M = [1.0, 1.5625]

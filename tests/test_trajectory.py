@@ -11,7 +11,7 @@ from typer.testing import CliRunner
 
 import evmd
 from evmd.cli import app
-from evmd.trajectory import Trajectory
+from evmd.io.trajectory import Trajectory
 
 CFG = {"system": {"n": 60, "packing_fraction": 0.35, "boundary": "periodic-x"},
        "dynamics": {"restitution": 0.9, "friction": 1.0},

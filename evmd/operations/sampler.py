@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .kernels.layout import C_COLLISIONS, C_KICKS, C_WALL, F_FORCE_IMPULSE_X, F_VIRIAL
-from .state import BIG, SMALL
+from evmd.kernels.layout import C_COLLISIONS, C_KICKS, C_WALL, F_FORCE_IMPULSE_X, F_VIRIAL
+from evmd.model.state import BIG, SMALL
 
 BASE_FIELDS = ("time", "kinetic_energy", "temperature", "temperature_small", "temperature_big",
                "momentum_x", "momentum_z", "collisions", "wall_collisions", "kicks", "virial",

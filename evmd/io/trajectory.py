@@ -5,7 +5,7 @@ are taken every ``output.trajectory_interval`` by the ``TrajectoryWriter`` opera
 to segment files ``DIR/trajectory/frames-<first>-<last>.h5``: the current segment is written
 in place as ``*.partial`` and at each checkpoint it is closed, fsynced and renamed; a sealed
 segment never changes again. ``DIR/run.h5`` (replaced atomically at every checkpoint, see
-evmd.io) presents the sealed segments as one H5MD trajectory through HDF5 virtual datasets
+evmd.io.runfile) presents the sealed segments as one H5MD trajectory through HDF5 virtual datasets
 (source paths relative to run.h5, so the directory can be moved):
 
     /h5md                        attrs version = [1, 1]; author/ (name); creator/ (name, version)
@@ -32,8 +32,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from . import __version__
-from .checkpoint import fsync_path, replace_atomically
+from evmd import __version__
+from evmd.io.checkpoint import fsync_path, replace_atomically
 
 TRAJ_DIR = "trajectory"
 _SEG_RE = re.compile(r"^frames-(\d{9})-(\d{9})\.h5$")

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from .io import RunData
+from evmd.io.runfile import RunData
 
 
 def _save(fig, path):

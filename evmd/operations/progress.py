@@ -17,8 +17,8 @@ import math
 import sys
 import time
 
-from .kernels.dynamics import t_of_s_np
-from .kernels.layout import C_EVENTS
+from evmd.kernels.dynamics import t_of_s_np
+from evmd.kernels.layout import C_EVENTS
 
 
 def simulated_time(sim) -> float:

@@ -3,7 +3,7 @@
 ``start_state`` picks the method: a prepared file (``[system] initial``), random placement up to
 RSA_LIMIT, a triangular lattice up to LATTICE_LIMIT, and beyond that ``compress`` (event-driven
 growth of all radii inside the final box, kernels/growth.py) followed by ``equilibrate`` under
-the production engine. Ensembles of such states are written by evmd.prepare (`evmd prepare`).
+the production engine. Ensembles of such states are written by evmd.jobs.prepare (`evmd prepare`).
 """
 
 from __future__ import annotations
@@ -14,11 +14,19 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from .config import Config, ConfigError
-from .kernels import calendar, growth
-from .kernels import layout as L
-from .state import (INTRUDER, RSA_LIMIT, Box, State, composition, intruder_position, make_box,
-                    maxwell_velocities, random_placement, spatially_ordered)
+from evmd.config import Config, ConfigError
+from evmd.init.placement import (
+    RSA_LIMIT,
+    composition,
+    intruder_position,
+    make_box,
+    maxwell_velocities,
+    random_placement,
+    spatially_ordered,
+)
+from evmd.kernels import calendar, growth
+from evmd.kernels import layout as L
+from evmd.model.state import INTRUDER, Box, State
 
 LATTICE_LIMIT = 0.70  # triangular lattice with spacing >= 2 R_big, with room to spare
 
@@ -112,7 +120,7 @@ def load_start_state(cfg: Config) -> State:
     velocities rescaled to driving.temperature and their clocks and images reset (one ensemble
     serves runs at any temperature); other files are used as stored. Raises ConfigError
     naming the first mismatch."""
-    from .io import PREPARED_FORMAT, read_start_state
+    from evmd.io.runfile import PREPARED_FORMAT, read_start_state
 
     state, info = read_start_state(cfg.system.initial, cfg.system.member)
     where = info["where"]
@@ -188,7 +196,7 @@ class CompressionResult:
 
 
 def _cells_along(length, w_min):
-    from .simulation import _cells_along as along  # the engine's rule, one place
+    from evmd.simulation import _cells_along as along  # the engine's rule, one place
     return along(length, w_min)
 
 
@@ -196,7 +204,7 @@ def _growth_world(pos, vel, radii, masses, pinned, large, box, w_min):
     n = len(radii)
     ncx = _cells_along(box.lx, w_min)
     ncz = _cells_along(box.lz, w_min)
-    from .simulation import cell_windows  # the engine's rule, one place
+    from evmd.simulation import cell_windows  # the engine's rule, one place
 
     win = cell_windows(radii, large, box, ncx, ncz, w_min, "the compression, on a periodic axis,")
     pf = L.rows(n, L.NF, np.float64)
@@ -365,7 +373,7 @@ def equilibrate(state: State, cfg: Config, seed: int, duration: float | None = N
     """Run ``state`` under the production engine (evmd.Simulation) for ``duration`` [time]
     (default packing.equilibration) with ``equilibration_config(cfg)``; returns the final
     state with time 0 and image counters 0."""
-    from .simulation import Simulation  # the engine imports this module lazily too
+    from evmd.simulation import Simulation  # the engine imports this module lazily too
 
     duration = cfg.packing.equilibration if duration is None else float(duration)
     meta = dict(state.meta)

@@ -26,14 +26,21 @@ import sys
 import time as _time
 from pathlib import Path
 
-from . import __version__
-from .checkpoint import remove_stale_tmp
-from .config import Config, ConfigError, as_config, check_run_plan
-from .io import RUN_FILE, ObservableLog, RunData, RunFile, RunFileError, read_resume_point
-from .observables import sample
-from .progress import ProgressReporter
-from .simulation import Simulation
-from .trajectory import TRAJ_DIR, TrajectoryWriter, clean_segments
+from evmd import __version__
+from evmd.config import Config, ConfigError, as_config, check_run_plan
+from evmd.io.checkpoint import remove_stale_tmp
+from evmd.io.runfile import (
+    RUN_FILE,
+    ObservableLog,
+    RunData,
+    RunFile,
+    RunFileError,
+    read_resume_point,
+)
+from evmd.io.trajectory import TRAJ_DIR, TrajectoryWriter, clean_segments
+from evmd.operations.progress import ProgressReporter
+from evmd.operations.sampler import sample
+from evmd.simulation import Simulation
 
 
 class RunExistsError(FileExistsError):

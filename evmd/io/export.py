@@ -23,8 +23,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from .io import RunData, RunFileError
-from .trajectory import Trajectory
+from evmd.io.runfile import RunData, RunFileError
+from evmd.io.trajectory import Trajectory
 
 FORMATS = ("lammps-dump",)
 

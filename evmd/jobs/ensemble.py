@@ -1,7 +1,7 @@
 """Ensembles and parameter sweeps: many independent runs, each a pure function of
 (config, seed), reduced to summaries with ensemble error bars.
 
-    from evmd.ensemble import sweep, table
+    from evmd.jobs.ensemble import sweep, table
     recs = sweep(base, {"system.packing_fraction": [0.3, 0.6],
                         "dynamics.restitution": [0.7, 0.9]}, members=8, root_seed=1)
     print(table(recs, ["system.packing_fraction", "dynamics.restitution"], "temperature_mean"))
@@ -19,12 +19,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import __version__
-from .analysis import ensemble_mean
-from .config import Config, ConfigError, as_config, check_run_plan
-from .observables import ObservableRecorder
-from .simulation import Simulation
-from .summary import summarize
+from evmd import __version__
+from evmd.analysis.statistics import ensemble_mean
+from evmd.analysis.summary import summarize
+from evmd.config import Config, ConfigError, as_config, check_run_plan
+from evmd.operations.sampler import ObservableRecorder
+from evmd.simulation import Simulation
 
 
 @dataclass

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .state import State
+from evmd.model.state import State
 
 
 @dataclass

@@ -1,6 +1,6 @@
 """Checkpoints: storing ``Simulation.checkpoint()`` in HDF5, and atomic file replacement.
 
-A checkpoint is the group ``/checkpoint`` of ``DIR/run.h5`` (see evmd.io for why it lives in
+A checkpoint is the group ``/checkpoint`` of ``DIR/run.h5`` (see evmd.io.runfile for why it lives in
 the run file): the World arrays as datasets ``world/<name>`` with their exact dtypes (all but
 the views of other arrays, layout.DERIVED_ARRAYS, which are rebuilt on reading), and every
 scalar (time, rng state, Params, Derived, operations' next trigger indices, config, seed,
@@ -37,7 +37,7 @@ def check_layout(ckpt: dict) -> None:
     """Refuse a checkpoint (dict of read_checkpoint / Simulation.checkpoint) whose engine
     arrays have another layout than this evmd's (kernels/layout.py LAYOUT_VERSION): its
     columns would be read as the wrong quantities. Raises CheckpointError."""
-    from .kernels.layout import LAYOUT_VERSION
+    from evmd.kernels.layout import LAYOUT_VERSION
 
     layout = int(ckpt.get("layout", 1))  # checkpoints before layout 2 carry no entry
     if layout != LAYOUT_VERSION:

@@ -1,10 +1,10 @@
 """Ensembles of dense start states: `evmd prepare` writes them, `[system] initial` reads them.
 
-    path = evmd.prepare.prepare(cfg, "ens/", members=8, root_seed=42)   # ens/prepared.h5
+    path = evmd.jobs.prepare.prepare(cfg, "ens/", members=8, root_seed=42)   # ens/prepared.h5
     cfg2 = cfg.replace(system={"initial": str(path), "member": 3})
     sim = evmd.Simulation(cfg2)                                         # starts from member 3
 
-Member k is compressed and equilibrated (evmd.packing.prepare_state) with the generator
+Member k is compressed and equilibrated (evmd.init.packing.prepare_state) with the generator
 default_rng(SeedSequence(root_seed).spawn(K)[k]), so every member is a pure function of
 (config, root seed, k) and the file is reproducible bitwise in its arrays.
 
@@ -13,7 +13,7 @@ File layout (HDF5)
 / (attrs)         format = "evmd-prepared", version (evmd), config (JSON of the resolved
                   config), root_seed, members (K), protocol, protocol_parameters (JSON of
                   [packing]), created
-/members/<k>/     positions, velocities, radii, masses, species, image (evmd.io.write_state,
+/members/<k>/     positions, velocities, radii, masses, species, image (evmd.io.runfile.write_state,
                   float64/int64), attrs time, lx, lz, boundary, member, seed_entropy (str),
                   spawn_key (JSON), packing_fraction, compression (JSON, incl. wall_seconds),
                   equilibration (JSON), version
@@ -34,11 +34,10 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from . import __version__
-from .config import ConfigError, as_config
-from .io import PREPARED_FORMAT, write_state
-from .packing import prepare_state
-
+from evmd import __version__
+from evmd.config import ConfigError, as_config
+from evmd.init.packing import prepare_state
+from evmd.io.runfile import PREPARED_FORMAT, write_state
 
 FORMAT = PREPARED_FORMAT
 PREPARED_FILE = "prepared.h5"

@@ -6,17 +6,17 @@ Layout of run.h5
                      derived (JSON: box, omega_E, p_dr, cells ...), created, complete (bool),
                      time (simulated time the file reaches) [time], target (end time of the
                      run) [time], wall_seconds, counters (JSON), start_method
-/observables/<name>  1-D float64, one entry per sample (see evmd.observables)
+/observables/<name>  1-D float64, one entry per sample (see evmd.operations.sampler)
 /checkpoint/         everything needed to continue the run bitwise (see evmd.checkpoint)
 /final_state/        (complete runs) positions, velocities, radii, masses, species, image,
                      attrs time, lx, lz, boundary
-/h5md, /particles/   (with output.trajectory_interval > 0) H5MD trajectory, see evmd.trajectory
+/h5md, /particles/   (with output.trajectory_interval > 0) H5MD trajectory, see evmd.io.trajectory
 
 Why the file is only ever replaced, never modified: HDF5 files written in place can be left
 unreadable by a process killed mid-write (the library's metadata cache is in memory). So the
 observables live in memory during a run and at every checkpoint a complete new run.h5 --
 observables, checkpoint and the trajectory's index -- is written next to the old one, fsynced
-and renamed over it (evmd.checkpoint.atomic_h5). At any moment run.h5 is a complete file
+and renamed over it (evmd.io.checkpoint.atomic_h5). At any moment run.h5 is a complete file
 whose observables end exactly at its checkpoint; resuming continues from there and appends,
 so nothing has to be cut back in the file itself. The cost per checkpoint is writing the
 state (~0.3 kB per particle) and the observables so far (~0.2 kB per sample); trajectory
@@ -32,12 +32,17 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from . import __version__
-from .checkpoint import (CheckpointError, atomic_h5, check_layout, read_checkpoint,
-                         write_checkpoint)
-from .config import Config, ConfigError
-from .observables import sample
-from .state import Box, State
+from evmd import __version__
+from evmd.config import Config, ConfigError
+from evmd.io.checkpoint import (
+    CheckpointError,
+    atomic_h5,
+    check_layout,
+    read_checkpoint,
+    write_checkpoint,
+)
+from evmd.model.state import Box, State
+from evmd.operations.sampler import sample
 
 FORMAT = "evmd-run"
 STATE_FORMAT = "evmd-state"
@@ -57,7 +62,7 @@ def _now():
 
 
 class ObservableLog:
-    """Operation: sample the observables (evmd.observables.sample) every ``interval`` [time]
+    """Operation: sample the observables (evmd.operations.sampler.sample) every ``interval`` [time]
     into growable float64 columns. ``arrays``: columns to continue from (a resumed run).
     ``on_sample``: callables ``(sim, log)`` run after each sample (the checkpoint trigger)."""
 
@@ -186,7 +191,7 @@ def run_path(path) -> Path:
     return p / RUN_FILE if p.is_dir() else p
 
 
-PREPARED_FORMAT = "evmd-prepared"  # written by `evmd prepare` (evmd.prepare)
+PREPARED_FORMAT = "evmd-prepared"  # written by `evmd prepare` (evmd.jobs.prepare)
 START_KINDS = {PREPARED_FORMAT: "members", STATE_FORMAT: "states", FORMAT: "final_state"}
 
 
@@ -252,7 +257,7 @@ class RunData:
     Attributes:
         observables: dict of 1-D float64 arrays, one value per sample (``time`` [time],
             ``temperature`` [m_s R_s^2/time^2], ``momentum_x`` [m_s R_s/time], ``collisions``,
-            ``min_gap``, ``intruder_x`` [R_s], ...; evmd.observables lists them all)
+            ``min_gap``, ``intruder_x`` [R_s], ...; evmd.operations.sampler lists them all)
         config: the resolved Config of the run (its provenance, with the seed)
         derived: dict of the quantities derived from it (``enskog_frequency`` [1/time],
             ``kick_amplitude`` [m_s R_s/time], ``n_particles``, ...)

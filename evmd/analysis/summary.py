@@ -20,8 +20,7 @@ import math
 
 import numpy as np
 
-from .analysis import mean_sem, rate_estimate
-
+from evmd.analysis.statistics import mean_sem, rate_estimate
 
 # unit and meaning of every key summarize() can return (the *_sem keys: the same unit)
 KEYS = {

@@ -1,0 +1,1 @@
+"""Start states: placement, lattices, Lubachevsky-Stillinger compression, prepared files."""

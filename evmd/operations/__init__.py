@@ -1,0 +1,1 @@
+"""Operations: what a Simulation triggers during a run (samplers, writers, progress)."""
