@@ -163,7 +163,7 @@ def prefetch_ab(n, seed, rounds=2):
     """CPU time of the dense start state (compression to eta = 0.8 and equilibration) with the
     kernels' prefetching off and at its automatic level, alternately in one process."""
     import evmd.kernels.layout as L
-    from evmd.init.packing import start_state
+    from evmd.init.start import start_state
 
     cfg = Config.from_dict({"system": {"n": n, "packing_fraction": 0.8}, "run": {"seed": seed}})
     auto = L.prefetch_level

@@ -19,7 +19,8 @@ from pathlib import Path
 import numpy as np
 
 import evmd
-from evmd.io.runfile import ObservableLog, RunFile, read_resume_point
+from evmd.io.runfile import RunFile, read_resume_point
+from evmd.operations.sampler import Sampler
 from evmd.io.trajectory import TrajectoryWriter
 
 
@@ -29,14 +30,14 @@ def measure(n, n_samples, repeat=5):
            "intruder": {"enabled": True, "force": 10.0}}
     sim = evmd.Simulation(cfg, seed=1)
     with tempfile.TemporaryDirectory() as d:
-        log = ObservableLog(0.1)
+        log = Sampler(0.1)
         traj = TrajectoryWriter(1.0, d)
         sim.add_operation(traj)
         sim.add_operation(log)
         sim.run(until=0.5)
         per_unit = sim.wall_seconds / 0.5
         cols = log.arrays()
-        log = ObservableLog(0.1, arrays={k: np.resize(v, n_samples) for k, v in cols.items()})
+        log = Sampler(0.1, arrays={k: np.resize(v, n_samples) for k, v in cols.items()})
         rf = RunFile(d, target=1.0)
         t_write = []
         for _ in range(repeat):
@@ -49,7 +50,7 @@ def measure(n, n_samples, repeat=5):
             t0 = time.perf_counter()
             ckpt, obs, _ = read_resume_point(d)
             evmd.Simulation.from_checkpoint(ckpt, operations=[
-                TrajectoryWriter(1.0, d), ObservableLog(0.1, arrays=obs)])
+                TrajectoryWriter(1.0, d), Sampler(0.1, arrays=obs)])
             t_read.append(time.perf_counter() - t0)
         t_frame = []
         for _ in range(repeat):

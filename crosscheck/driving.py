@@ -31,7 +31,7 @@ import numpy as np
 
 @dataclass
 class KickLaw:
-    """The stochastic driving of evmd (Eq. 2) as used by evmd.simulation.derive.
+    """The stochastic driving of evmd (Eq. 2) as used by evmd.model.setup.derive.
 
     kind: "single" | "pair" | "none"; frequency f_dr [1/time]; amplitude p_dr [m_s R_s/time];
     kick_range [R_s] (pair partners); kickable: bool mask (N,) of particles taking part.

@@ -8,18 +8,17 @@ from dataclasses import dataclass, field
 
 import evmd
 from evmd.model.state import State
+from evmd.operations.sampler import Sampler, frame
 
 
-class _Frames:
-    """Operation: keep (time, positions, velocities, masses, species) every interval."""
-
-    def __init__(self, interval):
-        self.interval = float(interval)
-        self.frames = []
-
-    def __call__(self, sim):
-        self.frames.append((sim.time, sim.positions.copy(), sim.velocities.copy(),
-                            sim.masses.copy(), sim.species.copy()))
+def _as_tuples(sampler) -> list:
+    """Frames recorded by a frame Sampler as (time, positions, velocities, masses, species),
+    the layout crosscheck.readback gives LAMMPS frames."""
+    if sampler is None:
+        return []
+    a = sampler.arrays()
+    return [(float(a["time"][k]), a["positions"][k], a["velocities"][k], a["masses"][k],
+             a["species"][k]) for k in range(sampler.n)]
 
 
 @dataclass
@@ -38,9 +37,9 @@ def run_evmd(cfg, state: State, seed: int, duration: float, sample_interval: flo
     callable(frames) -> bool) the run ends early at the first multiple of check_interval
     where it returns True."""
     sim = evmd.Simulation(cfg, seed=seed, state=state)
-    sim._warm_up()  # compile outside the timing
-    rec = sim.add_operation(evmd.ObservableRecorder(sample_interval))
-    frames = sim.add_operation(_Frames(frame_interval)) if frame_interval > 0 else None
+    sim.compile()  # outside the timing
+    rec = sim.add_operation(Sampler(sample_interval))
+    frames = sim.add_operation(Sampler(frame_interval, frame)) if frame_interval > 0 else None
     t0 = _time.perf_counter()
     if stop is None:
         sim.run(duration=duration)
@@ -48,8 +47,8 @@ def run_evmd(cfg, state: State, seed: int, duration: float, sample_interval: flo
         end = sim.time + duration
         while sim.time < end - 1e-12:
             sim.run(until=min(end, sim.time + check_interval))
-            if stop(frames.frames if frames else []):
+            if stop(_as_tuples(frames)):
                 break
     wall = _time.perf_counter() - t0
-    return EvmdResult(rec.arrays(), frames.frames if frames else [], wall, sim.counters,
+    return EvmdResult(rec.arrays(), _as_tuples(frames), wall, sim.counters,
                       sim.derived.to_dict())

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import evmd
 from evmd.config import ConfigError
-from evmd.init.packing import LATTICE_LIMIT
+from evmd.init.placement import LATTICE_LIMIT
 from evmd.model.state import State
 
 

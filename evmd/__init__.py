@@ -19,11 +19,11 @@ from evmd.io.runfile import RunData, RunFileError  # noqa: E402
 from evmd.jobs.run import RunExistsError, resume, run  # noqa: E402
 from evmd.model import theory  # noqa: E402
 from evmd.model.state import Box, State  # noqa: E402
-from evmd.operations.sampler import ObservableRecorder  # noqa: E402
+from evmd.operations.sampler import ObservableRecorder, Sampler  # noqa: E402
 from evmd.simulation import Simulation, SimulationError  # noqa: E402
 
 __all__ = [
-    "Box", "Config", "ConfigError", "ObservableRecorder", "RunData", "RunExistsError",
+    "Box", "Config", "ConfigError", "ObservableRecorder", "RunData", "RunExistsError", "Sampler",
     "RunFileError", "Simulation", "SimulationError", "State", "analysis", "load_config", "resume", "run",
     "summarize", "theory",
 ]

@@ -11,8 +11,8 @@ from typer.testing import CliRunner
 
 from evmd import Config
 from evmd.cli import app
-from evmd.init.packing import start_state
-from evmd.io.runfile import write_states
+from evmd.init.start import start_state
+from evmd.io.states import write_states
 from evmd.model.state import State
 
 SMALL = {"system": {"n": 40, "packing_fraction": 0.3}, "run": {"duration": 0.2,

@@ -165,13 +165,13 @@ def test_eta_does_not_count_compilation(tmp_path, monkeypatch):
     """A 1 s compilation before the event loop first returns (a cold numba cache): the ETA is
     measured from the first return on, not from the start (which printed ETA 9 s and more
     for a run of milliseconds)."""
-    real = evmd.Simulation._warm_up
+    real = evmd.Simulation.compile
 
-    def slow_warm_up(sim):
+    def slow_compile(sim):
         time.sleep(1.0)
         real(sim)
 
-    monkeypatch.setattr(evmd.Simulation, "_warm_up", slow_warm_up)
+    monkeypatch.setattr(evmd.Simulation, "compile", slow_compile)
     buf = io.StringIO()
     evmd.jobs.run.run(dict(TINY, run={"duration": 1.0, "sample_interval": 0.1}), tmp_path / "r",
                     quiet=False, progress_interval=0.0, stream=buf)

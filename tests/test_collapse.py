@@ -30,9 +30,10 @@ def test_three_collinear_disks_collapse_is_cut_off(guard):
 
 def test_watchdog_stops_with_a_clear_error():
     """If events per unit time exceed run.watchdog_factor x the estimate, run() raises instead
-    of spinning (here the estimate is made absurdly small to trigger it)."""
+    of spinning (here the limit is made absurdly small to trigger it: the loop's limit is
+    run.watchdog_factor = 1000 x an estimate of 1e-3 events per unit time)."""
     sim = Simulation({"system": {"n": 500, "packing_fraction": 0.3}, "driving": {"kind": "none"}})
-    sim.derived.expected_event_rate = 1e-3
+    sim.loop.max_event_rate = sim.config.run.watchdog_factor * 1e-3
     with pytest.raises(SimulationError, match="watchdog"):
         sim.run(duration=2000.0)  # ~600 events per unit time: trips after two 1e5-event windows
 

@@ -8,9 +8,9 @@ import pytest
 
 import evmd
 from evmd.config import Config, ConfigError
-from evmd.init.packing import start_state
+from evmd.init.start import start_state
 from evmd.init.placement import spatial_order
-from evmd.io.runfile import write_states
+from evmd.io.states import write_states
 from evmd.model.state import INTRUDER
 
 

@@ -2,7 +2,7 @@
 
 References: a naive numpy LS event-driven code (tests/lsref.py), brute-force root finding, an
 exact periodic-aware overlap check with scipy's cKDTree written here (independent of
-evmd.simulation.validate_state), a perfect triangular lattice and uniformly random points for
+evmd.model.setup.validate_state), a perfect triangular lattice and uniformly random points for
 psi_6.
 """
 

@@ -12,7 +12,7 @@ from typer.testing import CliRunner
 
 import evmd
 from evmd.cli import app
-from evmd.operations.progress import ProgressReporter, simulated_time
+from evmd.operations.progress import ProgressReporter
 from evmd.operations.sampler import ObservableRecorder
 
 CFG = {"system": {"n": 80, "packing_fraction": 0.4, "boundary": "periodic-x"},
@@ -72,11 +72,12 @@ def test_rich_bar_on_a_terminal():
 
 def test_progress_moves_inside_an_epoch():
     """A long epoch (one stop at the end): the reporter is called every events_per_call events
-    and reads the time reached from the event calendar, not the epoch's start time."""
+    and reads the time reached (sim.reached_time, the next pending event), not the epoch's
+    start time."""
     cfg = dict(CFG, run={"duration": 1.0, "sample_interval": 1.0})
     sim = evmd.Simulation(cfg, seed=2)
     seen = []
-    sim.run(until=0.9, progress=lambda s, n: seen.append((s.time, simulated_time(s))),
+    sim.run(until=0.9, progress=lambda s, n: seen.append((s.time, s.reached_time)),
             events_per_call=2000)
     inside = [t for t0, t in seen if t0 == 0.0]
     assert len(inside) > 5

@@ -1,9 +1,9 @@
-"""Start states: random placement, a melted lattice, or Lubachevsky-Stillinger compression.
+"""Dense start states: Lubachevsky-Stillinger compression and equilibration.
 
-``start_state`` picks the method: a prepared file (``[system] initial``), random placement up to
-RSA_LIMIT, a triangular lattice up to LATTICE_LIMIT, and beyond that ``compress`` (event-driven
-growth of all radii inside the final box, kernels/growth.py) followed by ``equilibrate`` under
-the production engine. Ensembles of such states are written by evmd.jobs.prepare (`evmd prepare`).
+``compress`` grows all radii inside the final box in an event-driven loop
+(kernels/growth.py) until the target packing fraction; ``equilibrate`` then runs the state
+under the production engine (evmd.model.eventloop) with elastic or the run's own dynamics;
+``prepare_state`` does both (`evmd prepare` writes ensembles of them, evmd.jobs.prepare).
 """
 
 from __future__ import annotations
@@ -15,151 +15,13 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from evmd.config import Config, ConfigError
-from evmd.init.placement import (
-    RSA_LIMIT,
-    composition,
-    intruder_position,
-    make_box,
-    maxwell_velocities,
-    random_placement,
-    spatially_ordered,
-)
-from evmd.kernels import calendar, growth
+from evmd.init.placement import (composition, intruder_position, make_box, maxwell_velocities,
+                                 random_placement, spatially_ordered)
+from evmd.kernels import growth
 from evmd.kernels import layout as L
-from evmd.model.state import INTRUDER, Box, State
-
-LATTICE_LIMIT = 0.70  # triangular lattice with spacing >= 2 R_big, with room to spare
-
-
-def lattice_placement(radii, box: Box, rng, fixed_positions=None):
-    """Disks on a triangular lattice (random species order), spacing as large as the box
-    allows; sites overlapping a fixed particle (the intruder) are dropped. Raises ConfigError
-    if the lattice cannot hold every disk with gaps."""
-    radii = np.asarray(radii, dtype=float)
-    fixed_positions = fixed_positions or {}
-    free = np.array([i for i in range(len(radii)) if i not in fixed_positions])
-    n_free = len(free)
-    wall_x = 0.0 if box.periodic_x else 1.0
-    wall_z = 0.0 if box.periodic_z else 1.0
-    r_fluid = radii[free].max()
-    # try decreasing spacings until enough sites exist
-    area = box.area
-    a = math.sqrt(2.0 * area / (math.sqrt(3.0) * n_free))
-    for _ in range(200):
-        # rows are staggered by half a spacing (triangular lattice); between x walls the
-        # spacing leaves room for the shifted rows: r + (ncol - 1/2) dx = lx - r
-        ncol = int(math.floor((box.lx - 2 * r_fluid * wall_x) / a + 0.5 * wall_x))
-        nrow = int(math.floor((box.lz - 2 * r_fluid * wall_z) / (a * math.sqrt(3) / 2))) + int(wall_z)
-        if box.periodic_z and nrow % 2:
-            nrow -= 1  # keep the triangular stacking periodic
-        if ncol > 0 and nrow > 0:
-            dx = (box.lx - 2 * r_fluid) / (ncol - 0.5) if wall_x else box.lx / ncol
-            dz = (box.lz - 2 * r_fluid * wall_z) / (nrow - wall_z) if nrow > wall_z else box.lz
-            x0 = r_fluid if wall_x else 0.25 * dx
-            z0 = r_fluid * wall_z + (0 if wall_z else 0.5 * dz)
-            jj, ii = np.meshgrid(np.arange(nrow), np.arange(ncol), indexing="ij")
-            shift = 0.5 * dx * (jj % 2)
-            sites = np.column_stack([(x0 + ii * dx + shift).ravel(), (z0 + jj * dz).ravel()])
-            keep = np.ones(len(sites), dtype=bool)
-            for i, (x, z) in fixed_positions.items():
-                d = sites - np.array([x, z])
-                if box.periodic_x:
-                    d[:, 0] -= box.lx * np.round(d[:, 0] / box.lx)
-                if box.periodic_z:
-                    d[:, 1] -= box.lz * np.round(d[:, 1] / box.lz)
-                keep &= np.hypot(d[:, 0], d[:, 1]) > radii[i] + r_fluid
-            sites = sites[keep]
-            nearest = min(dx, math.hypot(0.5 * dx, dz))
-            if len(sites) >= n_free and nearest > 2 * r_fluid * (1 + 1e-9):
-                pos = np.zeros((len(radii), 2))
-                chosen = rng.choice(len(sites), size=n_free, replace=False)
-                pos[rng.permutation(free)] = sites[chosen]
-                for i, (x, z) in fixed_positions.items():
-                    pos[i] = (x, z)
-                return pos
-        a *= 0.995
-    raise ConfigError(
-        f"system.packing_fraction = {np.pi * np.sum(radii**2) / area:.4g} is too dense for a "
-        f"lattice start (up to about {LATTICE_LIMIT}); use compression (evmd prepare)")
-
-
-def start_state(cfg: Config, rng) -> State:
-    """The start state of a run without a given State: member ``system.member`` of the file
-    ``system.initial`` if set; else random placement up to RSA_LIMIT, a triangular lattice up
-    to LATTICE_LIMIT (melts in a few collisions per disk), and compression plus equilibration
-    beyond; velocities Maxwellian at driving.temperature."""
-    if cfg.system.initial:
-        return load_start_state(cfg)
-    eta = cfg.system.packing_fraction
-    if eta > LATTICE_LIMIT:
-        return prepare_state(cfg, rng)[0]
-    radii, masses, species = composition(cfg)
-    box = make_box(cfg, radii)
-    fixed = {}
-    if cfg.intruder.enabled:
-        fixed[len(radii) - 1] = intruder_position(cfg, box)
-    if eta <= RSA_LIMIT:
-        pos = random_placement(radii, box, rng, fixed)
-        method = "random"
-    else:
-        try:
-            pos = lattice_placement(radii, box, rng, fixed)
-        except ConfigError:  # box shape or walls leave too few sites: compress instead
-            return prepare_state(cfg, rng)[0]
-        method = "lattice"
-    vel = maxwell_velocities(masses, cfg.driving.temperature, rng)
-    return spatially_ordered(State(pos, vel, radii, masses, species, box,
-                                   meta={"start": method}))
-
-
-def load_start_state(cfg: Config) -> State:
-    """Member ``system.member`` of the file ``system.initial`` (prepared ensemble, evmd-state
-    file or finished run), checked against ``cfg``: composition (species, radii, masses in
-    any order: the same number of disks of each species with the configured radius and mass),
-    boundary and box (to 1e-12). Prepared states get their
-    velocities rescaled to driving.temperature and their clocks and images reset (one ensemble
-    serves runs at any temperature); other files are used as stored. Raises ConfigError
-    naming the first mismatch."""
-    from evmd.io.runfile import PREPARED_FORMAT, read_start_state
-
-    state, info = read_start_state(cfg.system.initial, cfg.system.member)
-    where = info["where"]
-    radii, masses, species = composition(cfg)
-    made = ""
-    fc = info.get("file_config")
-    if fc and "system" in fc:
-        made = (f"; the file was made with system.n = {fc['system']['n']}, intruder.enabled = "
-                f"{fc.get('intruder', {}).get('enabled')}")
-    if state.n != len(radii):
-        raise ConfigError(f"{where} holds {state.n} particles, the config {len(radii)} "
-                          f"(system.n = {cfg.system.n}, intruder.enabled = "
-                          f"{cfg.intruder.enabled}){made}")
-    # order-free: generated states are renumbered spatially (state.spatially_ordered)
-    ws = np.argsort(species, kind="stable")
-    hs = np.argsort(state.species, kind="stable")
-    for name, want, have in (("species", species, state.species), ("radii", radii, state.radii),
-                             ("masses", masses, state.masses)):
-        if not np.array_equal(want[ws], have[hs]):
-            raise ConfigError(
-                f"{where}: particle {name} differ from the config's composition (check "
-                f"system.small_fraction, small/big radius and mass, intruder radius/mass)")
-    if state.box.boundary != cfg.system.boundary:
-        raise ConfigError(f"{where} has boundary {state.box.boundary!r}, the config "
-                          f"system.boundary = {cfg.system.boundary!r}")
-    box = make_box(cfg, radii)
-    for name, want, have in (("Lx", box.lx, state.box.lx), ("Lz", box.lz, state.box.lz)):
-        if not math.isclose(want, have, rel_tol=1e-12):
-            raise ConfigError(
-                f"{where} has box {name} = {have:.12g}, the config gives {want:.12g} (from "
-                f"system.packing_fraction = {cfg.system.packing_fraction} and aspect_ratio = "
-                f"{cfg.system.aspect_ratio})")
-    if info["format"] == PREPARED_FORMAT:
-        t_now = state.temperature()
-        if t_now > 0:
-            state.velocities *= math.sqrt(cfg.driving.temperature / t_now)
-        state.image[:] = 0
-        state.time = 0.0
-    return state
+from evmd.model.setup import (build_loop, cell_windows, cells_along, new_world, seed_sequence,
+                              validate_state)
+from evmd.model.state import INTRUDER, State
 
 
 # ----------------------------------------------------------------------------- compression
@@ -195,39 +57,14 @@ class CompressionResult:
         return asdict(self)
 
 
-def _cells_along(length, w_min):
-    from evmd.simulation import _cells_along as along  # the engine's rule, one place
-    return along(length, w_min)
-
-
 def _growth_world(pos, vel, radii, masses, pinned, large, box, w_min):
-    n = len(radii)
-    ncx = _cells_along(box.lx, w_min)
-    ncz = _cells_along(box.lz, w_min)
-    from evmd.simulation import cell_windows  # the engine's rule, one place
-
+    """The growth loop's World (the engine's factory, pinned particles with inverse mass 0)
+    and its cell parameters (the engine's cell-grid rule)."""
+    ncx = cells_along(box.lx, w_min)
+    ncz = cells_along(box.lz, w_min)
     win = cell_windows(radii, large, box, ncx, ncz, w_min, "the compression, on a periodic axis,")
-    pf = L.rows(n, L.NF, np.float64)
-    pf[:, L.X:L.Z + 1] = pos
-    pf[:, L.UX:L.UZ + 1] = vel
-    pf[:, L.RADIUS] = radii
-    pf[:, L.INV_MASS] = np.where(pinned, 0.0, 1.0 / masses)
-    pe = L.rows(n, L.NE, np.float64)
-    pe[:, L.COLL_S] = np.inf
-    pe[:, L.MASS] = masses
-    pe[:, L.CROSS_S] = np.inf
-    pe[:, L.KICK_S] = np.inf
-    pe[:, L.FORCE_S] = np.inf
-    pi = L.rows(n, L.NI, L.WORLD_DTYPES["pi"])
-    pi[:, L.LARGE] = large
-    pi[:, L.PARTNER] = L.NO_PARTNER
-    w = L.World(
-        pf=pf, pe=pe, pi=pi, cal=calendar.new(n),
-        head=np.full(ncx * ncz, -1, dtype=np.int64),
-        link=L.new_link(pf),
-        large_ids=np.flatnonzero(large).astype(np.int64), force=np.zeros((1, 2)),
-        counters=np.zeros(L.N_COUNTERS, dtype=np.int64), accum=np.zeros(L.N_ACCUMULATORS),
-        pairs=np.zeros((L.N_SPECIES, L.N_SPECIES), dtype=np.int64))
+    w = new_world(pos, vel, radii, masses, ncx * ncz, large,
+                  inv_masses=np.where(pinned, 0.0, 1.0 / masses))
     cells = dict(lx=float(box.lx), lz=float(box.lz), periodic_x=bool(box.periodic_x),
                  periodic_z=bool(box.periodic_z), ncx=int(ncx), ncz=int(ncz),
                  wx=float(box.lx / ncx), wz=float(box.lz / ncz), winx=win[0], winz=win[1],
@@ -370,18 +207,19 @@ def equilibration_config(cfg: Config) -> Config:
 
 
 def equilibrate(state: State, cfg: Config, seed: int, duration: float | None = None) -> State:
-    """Run ``state`` under the production engine (evmd.Simulation) for ``duration`` [time]
-    (default packing.equilibration) with ``equilibration_config(cfg)``; returns the final
-    state with time 0 and image counters 0."""
-    from evmd.simulation import Simulation  # the engine imports this module lazily too
-
+    """Run ``state`` under the production engine for ``duration`` [time] (default
+    packing.equilibration) with ``equilibration_config(cfg)`` and the event loop's random
+    stream of seed ``seed`` (that of ``evmd.Simulation(..., seed=seed, state=state)``);
+    returns the final state with time 0 and image counters 0."""
     duration = cfg.packing.equilibration if duration is None else float(duration)
     meta = dict(state.meta)
     if duration > 0:
-        sim = Simulation(equilibration_config(cfg), seed=seed, state=state)
-        sim.run(duration=duration)
-        state = sim.state
-        meta["equilibration_collisions"] = sim.counters["collisions"]
+        validate_state(state)
+        _, loop_seq = seed_sequence(seed).spawn(2)
+        loop, _ = build_loop(equilibration_config(cfg), state, loop_seq)
+        loop.advance(loop.time + duration)
+        state = loop.state()
+        meta["equilibration_collisions"] = loop.counters()["collisions"]
     state = State(state.positions, state.velocities, state.radii, state.masses, state.species,
                   state.box, np.zeros_like(state.image), 0.0, meta)
     state.meta["equilibration"] = duration

@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import math
 
-import numba as nb
 import numpy as np
 
 from evmd.config import Config, ConfigError
+from evmd.kernels.placement import random_sequential_placement
 from evmd.model.state import BIG, INTRUDER, SMALL, Box, State
 
 
@@ -89,77 +89,6 @@ def intruder_position(cfg: Config, box: Box):
 
 
 # ----------------------------------------------------------------------------- placement
-@nb.njit(cache=True)
-def _rsa(pos, radii, order, fixed, lx, lz, px, pz, rng, max_attempts):
-    """Random sequential placement of disks in ``order`` avoiding overlaps. Particles with
-    fixed[i] keep their given position. Returns the number of placed particles."""
-    n = radii.shape[0]
-    rmax = radii.max()
-    w = 2.0 * rmax
-    ncx = max(1, int(lx / w))
-    ncz = max(1, int(lz / w))
-    wx = lx / ncx
-    wz = lz / ncz
-    head = -np.ones(ncx * ncz, dtype=np.int64)
-    nxt = -np.ones(n, dtype=np.int64)
-    placed = 0
-    attempts = 0
-    for k in range(n):
-        i = order[k]
-        r = radii[i]
-        while True:
-            if fixed[i]:
-                x = pos[i, 0]
-                z = pos[i, 1]
-            else:
-                attempts += 1
-                if attempts > max_attempts:
-                    return placed
-                x = rng.random() * lx if px else r + rng.random() * (lx - 2 * r)
-                z = rng.random() * lz if pz else r + rng.random() * (lz - 2 * r)
-            cx = min(int(x / wx), ncx - 1)
-            cz = min(int(z / wz), ncz - 1)
-            ok = True
-            for dz in range(-1, 2):
-                ccz = cz + dz
-                if pz:
-                    ccz %= ncz
-                elif ccz < 0 or ccz >= ncz:
-                    continue
-                for dx in range(-1, 2):
-                    ccx = cx + dx
-                    if px:
-                        ccx %= ncx
-                    elif ccx < 0 or ccx >= ncx:
-                        continue
-                    j = head[ccx + ncx * ccz]
-                    while j >= 0:
-                        ddx = x - pos[j, 0]
-                        ddz = z - pos[j, 1]
-                        if px:
-                            ddx -= lx * np.round(ddx / lx)
-                        if pz:
-                            ddz -= lz * np.round(ddz / lz)
-                        s = r + radii[j]
-                        if ddx * ddx + ddz * ddz < s * s * (1.0 + 1e-9):
-                            ok = False
-                            break
-                        j = nxt[j]
-                    if not ok:
-                        break
-                if not ok:
-                    break
-            if ok or fixed[i]:
-                break
-        pos[i, 0] = x
-        pos[i, 1] = z
-        c = cx + ncx * cz
-        nxt[i] = head[c]
-        head[c] = i
-        placed += 1
-    return placed
-
-
 RSA_LIMIT = 0.45  # random sequential placement stalls near 0.547 (disks); stay well below
 
 
@@ -173,8 +102,15 @@ def random_placement(radii, box: Box, rng, fixed_positions=None, max_attempts_pe
             pos[i] = (x, z)
             fixed[i] = True
     order = np.argsort(-np.asarray(radii), kind="stable").astype(np.int64)
-    placed = _rsa(pos, np.asarray(radii, dtype=float), order, fixed, box.lx, box.lz,
-                  box.periodic_x, box.periodic_z, rng, max_attempts_per_disk * n)
+    radii = np.asarray(radii, dtype=float)
+    w = 2.0 * radii.max()
+    ncx = max(1, int(box.lx / w))
+    ncz = max(1, int(box.lz / w))
+    head = np.full(ncx * ncz, -1, dtype=np.int64)
+    nxt = np.full(n, -1, dtype=np.int64)
+    placed = random_sequential_placement(pos, radii, order, fixed, head, nxt, ncx, ncz, box.lx,
+                                         box.lz, box.periodic_x, box.periodic_z, rng,
+                                         max_attempts_per_disk * n)
     if placed < n:
         raise ConfigError(
             f"system.packing_fraction = {np.pi * np.sum(np.asarray(radii) ** 2) / box.area:.4g} "
@@ -196,3 +132,59 @@ def maxwell_velocities(masses, temperature, rng, remove_drift=True):
     if t_now > 0:
         v *= math.sqrt(temperature / t_now)
     return v
+
+
+# ----------------------------------------------------------------------------- lattice
+LATTICE_LIMIT = 0.70  # triangular lattice with spacing >= 2 R_big, with room to spare
+
+
+def lattice_placement(radii, box: Box, rng, fixed_positions=None):
+    """Disks on a triangular lattice (random species order), spacing as large as the box
+    allows; sites overlapping a fixed particle (the intruder) are dropped. Raises ConfigError
+    if the lattice cannot hold every disk with gaps."""
+    radii = np.asarray(radii, dtype=float)
+    fixed_positions = fixed_positions or {}
+    free = np.array([i for i in range(len(radii)) if i not in fixed_positions])
+    n_free = len(free)
+    wall_x = 0.0 if box.periodic_x else 1.0
+    wall_z = 0.0 if box.periodic_z else 1.0
+    r_fluid = radii[free].max()
+    # try decreasing spacings until enough sites exist
+    area = box.area
+    a = math.sqrt(2.0 * area / (math.sqrt(3.0) * n_free))
+    for _ in range(200):
+        # rows are staggered by half a spacing (triangular lattice); between x walls the
+        # spacing leaves room for the shifted rows: r + (ncol - 1/2) dx = lx - r
+        ncol = int(math.floor((box.lx - 2 * r_fluid * wall_x) / a + 0.5 * wall_x))
+        nrow = int(math.floor((box.lz - 2 * r_fluid * wall_z) / (a * math.sqrt(3) / 2))) + int(wall_z)
+        if box.periodic_z and nrow % 2:
+            nrow -= 1  # keep the triangular stacking periodic
+        if ncol > 0 and nrow > 0:
+            dx = (box.lx - 2 * r_fluid) / (ncol - 0.5) if wall_x else box.lx / ncol
+            dz = (box.lz - 2 * r_fluid * wall_z) / (nrow - wall_z) if nrow > wall_z else box.lz
+            x0 = r_fluid if wall_x else 0.25 * dx
+            z0 = r_fluid * wall_z + (0 if wall_z else 0.5 * dz)
+            jj, ii = np.meshgrid(np.arange(nrow), np.arange(ncol), indexing="ij")
+            shift = 0.5 * dx * (jj % 2)
+            sites = np.column_stack([(x0 + ii * dx + shift).ravel(), (z0 + jj * dz).ravel()])
+            keep = np.ones(len(sites), dtype=bool)
+            for i, (x, z) in fixed_positions.items():
+                d = sites - np.array([x, z])
+                if box.periodic_x:
+                    d[:, 0] -= box.lx * np.round(d[:, 0] / box.lx)
+                if box.periodic_z:
+                    d[:, 1] -= box.lz * np.round(d[:, 1] / box.lz)
+                keep &= np.hypot(d[:, 0], d[:, 1]) > radii[i] + r_fluid
+            sites = sites[keep]
+            nearest = min(dx, math.hypot(0.5 * dx, dz))
+            if len(sites) >= n_free and nearest > 2 * r_fluid * (1 + 1e-9):
+                pos = np.zeros((len(radii), 2))
+                chosen = rng.choice(len(sites), size=n_free, replace=False)
+                pos[rng.permutation(free)] = sites[chosen]
+                for i, (x, z) in fixed_positions.items():
+                    pos[i] = (x, z)
+                return pos
+        a *= 0.995
+    raise ConfigError(
+        f"system.packing_fraction = {np.pi * np.sum(radii**2) / area:.4g} is too dense for a "
+        f"lattice start (up to about {LATTICE_LIMIT}); use compression (evmd prepare)")

@@ -41,12 +41,9 @@ from evmd.io.checkpoint import (
     read_checkpoint,
     write_checkpoint,
 )
-from evmd.model.state import Box, State
-from evmd.operations.sampler import sample
+from evmd.io.states import RUN_FILE, RUN_FORMAT, read_state, write_state
 
-FORMAT = "evmd-run"
-STATE_FORMAT = "evmd-state"
-RUN_FILE = "run.h5"
+FORMAT = RUN_FORMAT
 
 
 class RunFileError(ValueError):
@@ -59,48 +56,6 @@ def _json(obj):
 
 def _now():
     return datetime.datetime.now(datetime.timezone.utc).isoformat()
-
-
-class ObservableLog:
-    """Operation: sample the observables (evmd.operations.sampler.sample) every ``interval`` [time]
-    into growable float64 columns. ``arrays``: columns to continue from (a resumed run).
-    ``on_sample``: callables ``(sim, log)`` run after each sample (the checkpoint trigger)."""
-
-    def __init__(self, interval: float, arrays: dict | None = None, on_sample=()):
-        self.interval = float(interval)
-        self.on_sample = list(on_sample)
-        self._cols = {}
-        self._n = 0
-        if arrays:
-            lengths = {len(v) for v in arrays.values()}
-            if len(lengths) != 1:
-                raise RunFileError(f"observables have different lengths {sorted(lengths)}")
-            self._n = lengths.pop()
-            for k, v in arrays.items():
-                self._cols[k] = np.array(v, dtype=np.float64)
-
-    @property
-    def n(self) -> int:
-        """Number of samples so far."""
-        return self._n
-
-    def __call__(self, sim):
-        rec = sample(sim)
-        if self._n == 0 and not self._cols:
-            self._cols = {k: np.empty(64) for k in rec}
-        if rec.keys() != self._cols.keys():
-            raise RuntimeError(f"sampled fields changed: {sorted(rec)} vs {sorted(self._cols)}")
-        for k, v in rec.items():
-            col = self._cols[k]
-            if self._n == len(col):
-                col = self._cols[k] = np.concatenate([col, np.empty(max(64, len(col)))])
-            col[self._n] = v
-        self._n += 1
-        for cb in self.on_sample:
-            cb(sim, self)
-
-    def arrays(self) -> dict:
-        return {k: v[:self._n] for k, v in self._cols.items()}
 
 
 class RunFile:
@@ -118,11 +73,11 @@ class RunFile:
         self.history = list(history)
         self.writes = 0
 
-    def write(self, sim, log: ObservableLog, traj=None, running=None, complete=False):
+    def write(self, sim, sampler, traj=None, running=None, complete=False):
         """Checkpoint ``sim`` (see Simulation.checkpoint for ``running``) into a new run.h5."""
         segments = traj.seal() if traj is not None else []
         ckpt = sim.checkpoint(running=running)
-        extra = {"n_samples": log.n, "n_frames": traj.n_frames if traj is not None else 0,
+        extra = {"n_samples": sampler.n, "n_frames": traj.n_frames if traj is not None else 0,
                  "segments": segments, "target": self.target, "start_time": self.start_time,
                  "history": self.history}
         with atomic_h5(self.path) as h5:
@@ -143,7 +98,7 @@ class RunFile:
             a["counters"] = _json(sim.counters)
             a["wall_seconds"] = sim.wall_seconds
             obs = h5.create_group("observables")
-            for k, v in log.arrays().items():
+            for k, v in sampler.arrays().items():
                 obs.create_dataset(k, data=v)
             write_checkpoint(h5.create_group("checkpoint"), ckpt, extra)
             if traj is not None:
@@ -155,94 +110,10 @@ class RunFile:
         self.writes += 1
 
 
-def write_state(group, st: State):
-    """Store a State (full float64) in an HDF5 group."""
-    for name in ("positions", "velocities", "radii", "masses", "species", "image"):
-        group.create_dataset(name, data=getattr(st, name))
-    group.attrs["time"] = st.time
-    group.attrs["lx"] = st.box.lx
-    group.attrs["lz"] = st.box.lz
-    group.attrs["boundary"] = st.box.boundary
-
-
-def read_state(group) -> State:
-    """Inverse of write_state."""
-    box = Box(float(group.attrs["lx"]), float(group.attrs["lz"]), str(group.attrs["boundary"]))
-    return State(group["positions"][()], group["velocities"][()], group["radii"][()],
-                 group["masses"][()], group["species"][()], box, group["image"][()],
-                 float(group.attrs["time"]))
-
-
-def write_states(path, states) -> Path:
-    """Write start states (an ensemble) to an ``evmd-state`` file: /states/<member>/ in the
-    write_state layout; ``[system] initial`` (with ``member``) reads it."""
-    path = Path(path)
-    with atomic_h5(path) as h5:
-        h5.attrs["format"] = STATE_FORMAT
-        h5.attrs["version"] = __version__
-        for k, st in enumerate(states):
-            write_state(h5.create_group(f"states/{k}"), st)
-    return path
-
-
 def run_path(path) -> Path:
     """``DIR/run.h5`` for a run directory, the path itself for a file."""
     p = Path(path)
     return p / RUN_FILE if p.is_dir() else p
-
-
-PREPARED_FORMAT = "evmd-prepared"  # written by `evmd prepare` (evmd.jobs.prepare)
-START_KINDS = {PREPARED_FORMAT: "members", STATE_FORMAT: "states", FORMAT: "final_state"}
-
-
-def read_start_state(path, member: int = 0) -> tuple[State, dict]:
-    """The start state named by ``[system] initial``: member ``member`` of a prepared ensemble
-    (`evmd prepare`, /members/<k>), of an evmd-state file (write_states, /states/<k>), or the
-    final state of a complete evmd run (member 0). Returns (state, info) with info["format"]
-    and, for prepared files, the config they were made with. Raises ConfigError."""
-    p = Path(path)
-    if p.is_dir():
-        p = p / ("prepared.h5" if (p / "prepared.h5").exists() else RUN_FILE)
-    where = f"system.initial = {str(path)!r}"
-    if not p.exists():
-        raise ConfigError(f"{where}: the file does not exist")
-    try:
-        h5 = h5py.File(p, "r")
-    except OSError as exc:
-        raise ConfigError(f"{where} cannot be read: not a readable HDF5 file ({exc}); truncated "
-                          f"or not an evmd file?") from None
-    with h5:
-        fmt = h5.attrs.get("format")
-        if fmt not in START_KINDS:
-            raise ConfigError(f"{where} is not an evmd state or run file (format attribute "
-                              f"{fmt!r}; make one with `evmd prepare`)")
-        if isinstance(member, bool) or int(member) < 0:
-            raise ConfigError(f"system.member = {member!r} is not allowed; allowed: an integer >= 0")
-        try:
-            if fmt == FORMAT:
-                if "final_state" not in h5:
-                    raise ConfigError(f"{where} is a run that has not finished (no final state)")
-                if member != 0:
-                    raise ConfigError(f"system.member = {member} is not allowed; allowed: 0 (a "
-                                      f"run file holds one state)")
-                group = h5["final_state"]
-            else:
-                members = h5[START_KINDS[fmt]]
-                if str(int(member)) not in members:
-                    raise ConfigError(f"system.member = {member!r} is not allowed; allowed: 0 <= "
-                                      f"member < {len(members)} (members in {str(path)!r})")
-                group = members[str(int(member))]
-            state = read_state(group)
-            info = {"format": fmt, "where": f"{where} (member {member})"}
-            if "config" in h5.attrs:
-                info["file_config"] = json.loads(h5.attrs["config"])
-        except (OSError, KeyError, ValueError) as exc:
-            if isinstance(exc, ConfigError):
-                raise
-            raise ConfigError(f"{where} cannot be read ({exc}); truncated or not an evmd "
-                              f"file?") from None
-    state.meta = {"start": f"file:{p}#{member}", "initial": str(path), "member": int(member)}
-    return state, info
 
 
 def _open_error(p, exc):

@@ -34,6 +34,7 @@ import numpy as np
 
 from evmd import __version__
 from evmd.io.checkpoint import fsync_path, replace_atomically
+from evmd.operations.sampler import frame
 
 TRAJ_DIR = "trajectory"
 _SEG_RE = re.compile(r"^frames-(\d{9})-(\d{9})\.h5$")
@@ -82,8 +83,9 @@ class TrajectoryWriter:
                 self._h5.create_dataset(name, shape=(0, self.n, 2), maxshape=(None, self.n, 2),
                                         dtype=dt, chunks=(1, self.n, 2))
         k = self._count
-        data = {"step": round(sim.time / self.interval), "time": sim.time,
-                "position": sim.positions, "image": sim.image, "velocity": sim.velocities}
+        fr = frame(sim)
+        data = {"step": round(fr["time"] / self.interval), "time": fr["time"],
+                "position": fr["positions"], "image": fr["image"], "velocity": fr["velocities"]}
         for name, value in data.items():
             ds = self._h5[name]
             ds.resize(k + 1, axis=0)

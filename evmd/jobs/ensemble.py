@@ -23,7 +23,7 @@ from evmd import __version__
 from evmd.analysis.statistics import ensemble_mean
 from evmd.analysis.summary import summarize
 from evmd.config import Config, ConfigError, as_config, check_run_plan
-from evmd.operations.sampler import ObservableRecorder
+from evmd.operations.sampler import Sampler as ObservableRecorder
 from evmd.simulation import Simulation
 
 

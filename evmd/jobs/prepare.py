@@ -13,7 +13,7 @@ File layout (HDF5)
 / (attrs)         format = "evmd-prepared", version (evmd), config (JSON of the resolved
                   config), root_seed, members (K), protocol, protocol_parameters (JSON of
                   [packing]), created
-/members/<k>/     positions, velocities, radii, masses, species, image (evmd.io.runfile.write_state,
+/members/<k>/     positions, velocities, radii, masses, species, image (evmd.io.states.write_state,
                   float64/int64), attrs time, lx, lz, boundary, member, seed_entropy (str),
                   spawn_key (JSON), packing_fraction, compression (JSON, incl. wall_seconds),
                   equilibration (JSON), version
@@ -37,7 +37,7 @@ import numpy as np
 from evmd import __version__
 from evmd.config import ConfigError, as_config
 from evmd.init.packing import prepare_state
-from evmd.io.runfile import PREPARED_FORMAT, write_state
+from evmd.io.states import PREPARED_FORMAT, write_state
 
 FORMAT = PREPARED_FORMAT
 PREPARED_FILE = "prepared.h5"

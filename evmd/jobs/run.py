@@ -3,10 +3,11 @@
 Operations of a run, in this order (the order matters at common times: the checkpoint is
 taken last, after every other operation has acted):
 1. TrajectoryWriter (if output.trajectory_interval > 0), frames into DIR/trajectory/;
-2. ObservableLog at run.sample_interval; after each sample the checkpoint trigger decides
-   whether to write a checkpoint: at the first sample at or after each multiple of
-   output.checkpoint_interval (0: none by simulated time), and at the first sample after
-   output.checkpoint_wall_seconds of wall time since the last one (0: none by wall time).
+2. Sampler of the observables at run.sample_interval;
+3. Checkpointer at the same times: it writes a checkpoint at the first sample at or after
+   each multiple of output.checkpoint_interval (0: none by simulated time), and at the first
+   sample after output.checkpoint_wall_seconds of wall time since the last one (0: none by
+   wall time).
 A checkpoint is also written at the start and at the end.
 
 Checkpoints are taken only at sample times, which are stops of the event loop in any case:
@@ -23,23 +24,16 @@ import json
 import math
 import os
 import sys
-import time as _time
 from pathlib import Path
 
 from evmd import __version__
 from evmd.config import Config, ConfigError, as_config, check_run_plan
 from evmd.io.checkpoint import remove_stale_tmp
-from evmd.io.runfile import (
-    RUN_FILE,
-    ObservableLog,
-    RunData,
-    RunFile,
-    RunFileError,
-    read_resume_point,
-)
+from evmd.io.runfile import RUN_FILE, RunData, RunFile, RunFileError, read_resume_point
 from evmd.io.trajectory import TRAJ_DIR, TrajectoryWriter, clean_segments
+from evmd.operations.checkpointer import Checkpointer
 from evmd.operations.progress import ProgressReporter
-from evmd.operations.sampler import sample
+from evmd.operations.sampler import Sampler, observables as sample_observables
 from evmd.simulation import Simulation
 
 
@@ -78,40 +72,6 @@ def _locked(out: Path):
         os.close(fd)
 
 
-class CheckpointTrigger:
-    """``on_sample`` callback of the ObservableLog: writes a checkpoint when one is due."""
-
-    def __init__(self, runfile: RunFile, cfg: Config, t_now: float, traj=None):
-        self.runfile = runfile
-        self.traj = traj
-        self.every = cfg.output.checkpoint_interval
-        self.wall = cfg.output.checkpoint_wall_seconds
-        self._schedule(t_now)
-        self._last_sample = None
-        self._warned = False
-
-    def _schedule(self, t):
-        self.next_time = ((math.floor(t / self.every + 1e-9) + 1) * self.every
-                          if self.every > 0 else math.inf)
-        self.last_wall = _time.monotonic()
-
-    def __call__(self, sim, log):
-        now = _time.monotonic()
-        if self._last_sample is not None and self.wall > 0 and not self._warned \
-                and now - self._last_sample > 2 * self.wall:
-            self._warned = True
-            print(f"evmd: note: one sample interval took {now - self._last_sample:.0f} s of "
-                  f"wall time, more than output.checkpoint_wall_seconds = {self.wall:g}; "
-                  f"checkpoints are taken at samples only: lower run.sample_interval",
-                  file=sys.stderr)
-        self._last_sample = now
-        due = sim.time >= self.next_time * (1 - 1e-12)
-        due = due or (self.wall > 0 and now - self.last_wall >= self.wall)
-        if due:
-            self.runfile.write(sim, log, self.traj, running=log)
-            self._schedule(sim.time)
-
-
 def end_time(start: float, cfg: Config) -> float:
     """start + equilibration + duration [time], snapped to the sample grid k * sample_interval
     when within 1e-9 of it: 28 * 0.05 = 1.4000000000000001 > 1.4, and a run should end on its
@@ -147,6 +107,8 @@ def _clear_run(out: Path):
 
 def _operations(cfg: Config, out: Path, runfile: RunFile, t_now: float, extra=None,
                 observables=None):
+    """(operations in their order, the checkpointer) of a run writing ``out``; ``extra``
+    and ``observables``: what a checkpoint stored (a resumed run)."""
     traj = None
     ops = []
     if cfg.output.trajectory_interval > 0:
@@ -154,26 +116,28 @@ def _operations(cfg: Config, out: Path, runfile: RunFile, t_now: float, extra=No
         traj = TrajectoryWriter(cfg.output.trajectory_interval, out, extra.get("segments", ()),
                                 extra.get("n_frames", 0))
         ops.append(traj)
-    trigger = CheckpointTrigger(runfile, cfg, t_now, traj)
-    log = ObservableLog(cfg.run.sample_interval, arrays=observables, on_sample=[trigger])
-    ops.append(log)
-    return ops, log, traj
+    sampler = Sampler(cfg.run.sample_interval, arrays=observables)
+    checkpointer = Checkpointer(runfile, sampler, cfg.run.sample_interval,
+                                cfg.output.checkpoint_interval,
+                                cfg.output.checkpoint_wall_seconds, t_now, traj)
+    return ops + [sampler, checkpointer], checkpointer
 
 
-def _drive(sim, runfile, log, traj, quiet, progress_interval, stream, first_write=False):
+def _drive(sim, checkpointer, quiet, progress_interval, stream, first_write=False):
+    runfile = checkpointer.runfile
     try:
         if first_write:
-            runfile.write(sim, log, traj)
+            checkpointer.write(sim)
         # percentages of the whole run, also when resumed: t = 10.1 / 20 is 50.5%
         with ProgressReporter(runfile.start_time, runfile.target, quiet=quiet,
                               interval=progress_interval, stream=stream,
                               t_now=sim.time) as progress:
             sim.run(until=runfile.target, progress=progress)
-        runfile.write(sim, log, traj, complete=True)
+        checkpointer.write(sim, complete=True)
     except BaseException as exc:
-        if traj is not None:
+        if checkpointer.trajectory is not None:
             with contextlib.suppress(OSError):
-                traj.abort()
+                checkpointer.trajectory.abort()
         if isinstance(exc, OSError):
             raise RunWriteError(f"writing {runfile.dir} failed ({exc}); run.h5 holds the last "
                                 f"checkpoint: fix the cause and continue with "
@@ -208,11 +172,10 @@ def run(config, out_dir, seed: int | None = None, overwrite: bool = False,
         t_end = end_time(sim.time, cfg)
         runfile = RunFile(out, t_end, start_method=sim.start_meta.get("start", "given"),
                           start_time=sim.time)
-        ops, log, traj = _operations(cfg, out, runfile, sim.time)
+        ops, checkpointer = _operations(cfg, out, runfile, sim.time)
         for op in ops:
             sim.add_operation(op)
-        return _drive(sim, runfile, log, traj, quiet, progress_interval, stream,
-                      first_write=True)
+        return _drive(sim, checkpointer, quiet, progress_interval, stream, first_write=True)
 
 
 def resume(out_dir, until: float | None = None, quiet: bool = True,
@@ -227,8 +190,22 @@ def resume(out_dir, until: float | None = None, quiet: bool = True,
         return _resume_locked(out, until, quiet, progress_interval, stream)
 
 
+def _upgrade_operations(stored: list) -> list:
+    """The operations of a checkpoint in today's terms: evmd before 0.2 stored one
+    ObservableLog that also wrote the checkpoints; its schedule is that of a Sampler followed
+    by a Checkpointer."""
+    out = []
+    for rec in stored:
+        if rec["type"] == "ObservableLog":
+            out += [dict(rec, type="Sampler"), dict(rec, type="Checkpointer")]
+        else:
+            out.append(rec)
+    return out
+
+
 def _resume_locked(out, until, quiet, progress_interval, stream):
     ckpt, observables, old = read_resume_point(out)
+    ckpt["operations"] = _upgrade_operations(ckpt["operations"])
     extra = ckpt["extra"]
     cfg = Config.from_dict(json.loads(ckpt["config"]), stored=True)
     t_ckpt = float(ckpt["time"])
@@ -258,11 +235,11 @@ def _resume_locked(out, until, quiet, progress_interval, stream):
     runfile = RunFile(out, target, created=old.attrs.get("created"),
                       start_method=str(old.attrs.get("start_method", "given")),
                       start_time=start, history=history)
-    ops, log, traj = _operations(cfg, out, runfile, t_ckpt, extra, observables)
+    ops, checkpointer = _operations(cfg, out, runfile, t_ckpt, extra, observables)
     sim = Simulation.from_checkpoint(ckpt, operations=ops, config=cfg)
-    fields = set(sample(sim))  # sampling only reads the state
+    fields = set(sample_observables(sim))  # sampling only reads the state
     if observables and fields != set(observables):
         raise RunFileError(f"{old.path}: the stored observables ({', '.join(sorted(observables))}) "
                            f"are not the ones this evmd samples ({', '.join(sorted(fields))}); "
                            f"the run was written by another evmd version")
-    return _drive(sim, runfile, log, traj, quiet, progress_interval, stream)
+    return _drive(sim, checkpointer, quiet, progress_interval, stream)

@@ -1,1 +1,1 @@
-"""numba kernels of evmd (private). Public entry points live in evmd.simulation."""
+"""numba kernels of evmd (private). The Python side that builds and runs them: evmd.model."""

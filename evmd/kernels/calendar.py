@@ -131,3 +131,8 @@ def hint_skip(cal):
 def top(cal):
     """(index, time) of the earliest event."""
     return int(cal[3]), cal[2]
+
+
+def root_time(cal) -> float:
+    """Time of the earliest pending event (the root, node 1) [rescaled time of the epoch]."""
+    return float(cal[2])

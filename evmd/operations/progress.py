@@ -3,8 +3,8 @@
 
 The reporter is the ``progress`` callable of ``Simulation.run``, which calls it after every
 return of the event loop: at each stop and at least every 2^21 events inside an epoch. Inside
-an epoch ``sim.time`` is still the epoch's start, so the reporter reads the simulated time
-reached from the event calendar (the time of the next pending event) instead.
+an epoch ``sim.time`` is still the epoch's start, so the reporter shows
+``sim.reached_time`` (the time of the next pending event) instead.
 
 Rate and ETA are measured from the first call on: the kernels are compiled (up to a minute on
 an empty numba cache) before the event loop first returns, and that time says nothing about
@@ -16,20 +16,6 @@ from __future__ import annotations
 import math
 import sys
 import time
-
-from evmd.kernels.dynamics import t_of_s_np
-from evmd.kernels.layout import C_EVENTS
-
-
-def simulated_time(sim) -> float:
-    """Simulated time reached by a running simulation [time] (inside an epoch: the time of
-    the next pending event, which the loop has not passed yet)."""
-    s_next = float(sim.w.cal[2])  # calendar root: earliest pending event, rescaled time
-    if not math.isfinite(s_next) or s_next <= 0.0:
-        return sim.time
-    dt = float(t_of_s_np(s_next, sim.prm.gamma))
-    t = sim.time + dt if math.isfinite(dt) else sim.time
-    return min(t, sim._next_operation_time())  # the epoch ends at the next operation at latest
 
 
 class ProgressReporter:
@@ -95,8 +81,8 @@ class ProgressReporter:
         if self.quiet:
             return
         now = time.monotonic()
-        events = int(sim.w.counters[C_EVENTS])
-        t = min(simulated_time(sim), self.t_end)
+        events = sim.events
+        t = min(sim.reached_time, self.t_end)
         rate = self._rate(events, now, t)
         self._seen = (t, events, rate, now)
         if self._bar is not None:

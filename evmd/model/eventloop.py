@@ -1,0 +1,167 @@
+"""The event loop of one system: its arrays, its random stream, its clock, its epochs.
+
+``EventLoop.advance(t)`` runs the compiled kernel (kernels/engine.py) up to time ``t``
+[time] in epochs of at most 1/gamma (the rescaled time s stays in [0, 1/gamma) with full
+precision), rebasing every particle to the epoch's end. It knows nothing of operations,
+files or configs: ``Simulation`` stops it at operation times, the packing module uses it
+bare for equilibration.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+
+import numpy as np
+
+from evmd.kernels import calendar, engine
+from evmd.kernels import layout as L
+from evmd.kernels.dynamics import s_of_t, t_of_s_np
+from evmd.kernels.layout import ST_BUDGET, ST_DONE, ST_NAN, ST_WATCHDOG, Params, World
+from evmd.kernels.measure import min_gap as _min_gap
+from evmd.model.state import Box, State
+
+
+class SimulationError(RuntimeError):
+    """The event loop stopped because the dynamics went wrong (collapse, NaN)."""
+
+
+SPECIES_LABELS = ("small", "big", "intruder")
+
+
+class EventLoop:
+    """A World (kernels/layout.py), its Params, the loop's random generator, the time
+    [time] and the Box.
+
+    max_event_rate [1/time]: the watchdog stops a run whose events per unit time exceed it
+    (inelastic collapse); ``watchdog_hint``: what follows "near t = ..." in that error.
+    """
+
+    def __init__(self, world: World, params: Params, rng: np.random.Generator, time: float,
+                 box: Box, max_event_rate: float, watchdog_hint: str = ""):
+        self.world = world
+        self.box = box
+        self.params = params
+        self.rng = rng
+        self.time = float(time)
+        self.max_event_rate = float(max_event_rate)
+        self.watchdog_hint = watchdog_hint
+        self.wall_seconds = 0.0
+        self.epoch_end = self.time
+        self._compiled = False
+
+    @property
+    def n(self) -> int:
+        return self.world.pf.shape[0]
+
+    def start(self):
+        """Build the cells and predict every event; all clocks must be 0 (a synchronised
+        state with true velocities)."""
+        engine.start(self.world, self.params)
+
+    def compile(self):
+        """Compile (or load from the cache) the event loop now, not inside a timed run."""
+        if not self._compiled:
+            engine.advance(self.world, self.params, self.rng, 0.0, 0, 1, 1.0)
+            self._compiled = True
+
+    @property
+    def synchronised(self) -> bool:
+        """All particles at the loop's time (between calls of advance)."""
+        return not np.any(self.world.pf[:, L.SCLOCK] != 0.0)
+
+    @property
+    def events(self) -> int:
+        """Events processed since the start [count]."""
+        return int(self.world.counters[L.C_EVENTS])
+
+    @property
+    def reached_time(self) -> float:
+        """Simulated time reached [time]: between calls the loop's time; inside an epoch
+        (from a progress callback) the time of the next pending event, which the loop has
+        not passed yet, capped at the epoch's end."""
+        s_next = calendar.root_time(self.world.cal)
+        if not math.isfinite(s_next) or s_next <= 0.0:
+            return self.time
+        dt = float(t_of_s_np(s_next, self.params.gamma))
+        return min(self.time + dt, self.epoch_end) if math.isfinite(dt) else self.time
+
+    def advance(self, t_stop: float, progress=None, interrupt=None,
+                events_per_call: int = 1 << 21):
+        """Run to time ``t_stop`` [time] >= self.time, in epochs of at most 1/gamma; at the
+        end every particle is at t_stop with its true velocity.
+
+        progress: optional callable(events_in_call) after every return of the kernel (at
+        least every ``events_per_call`` events); interrupt: optional object whose
+        ``check()`` is called there too (it may raise KeyboardInterrupt).
+        Raises SimulationError on a watchdog stop or a non-finite event time.
+        """
+        gamma = self.params.gamma
+        max_epoch = 1.0 / gamma if gamma > 0 else math.inf
+        watch = max(100_000, 20 * self.n)
+        while self.time < t_stop:
+            t_end = min(t_stop, self.time + max_epoch)
+            self.epoch_end = t_end
+            s_end = float(s_of_t(t_end - self.time, gamma))
+            while True:
+                t0 = _time.perf_counter()
+                status, s_now, n_done = engine.advance(
+                    self.world, self.params, self.rng, s_end, events_per_call, watch,
+                    self.max_event_rate)
+                self.wall_seconds += _time.perf_counter() - t0
+                if interrupt is not None:
+                    interrupt.check()
+                if progress is not None:
+                    progress(n_done)
+                if status == ST_DONE:
+                    break
+                if status == ST_WATCHDOG:
+                    raise SimulationError(
+                        f"watchdog: more than {self.max_event_rate:.3g} events per unit time "
+                        f"near t = {self.time + _t_of_s(s_now, gamma):.6g}{self.watchdog_hint}")
+                if status == ST_NAN:
+                    raise SimulationError(f"non-finite event time near t = {self.time}")
+                assert status == ST_BUDGET
+            engine.rebase(self.world, self.params, s_end)
+            self.time = t_end
+
+    def state(self) -> State:
+        """Copy of the current state (valid when synchronised)."""
+        w = self.world
+        return State(w.pf[:, L.X:L.Z + 1].copy(), w.pf[:, L.UX:L.UZ + 1].copy(),
+                     w.pf[:, L.RADIUS].copy(), w.pe[:, L.MASS].copy(),
+                     w.pi[:, L.SPECIES].copy(), self.box, w.pi[:, L.IMAGE_X:L.IMAGE_Z + 1].copy(),
+                     self.time)
+
+    # ------------------------------------------------------------------ measurements
+    def counters(self) -> dict:
+        """Cumulative event counters and accumulators since the start (names: layout's
+        COUNTER_NAMES; virial [m_s R_s^2/time], wall_impulse and force_impulse_x/z
+        [m_s R_s/time], kick_energy [m_s R_s^2/time^2]; collisions_<a>_<b> per pair of
+        species the system holds, zero counts included, so the keys never change)."""
+        w = self.world
+        c, a = w.counters, w.accum
+        out = {name: int(c[k]) for k, name in L.COUNTER_NAMES.items()}
+        out["virial"] = float(a[L.F_VIRIAL])
+        out["wall_impulse"] = float(a[L.F_WALL_IMPULSE])
+        out["force_impulse_x"] = float(a[L.F_FORCE_IMPULSE_X])
+        out["force_impulse_z"] = float(a[L.F_FORCE_IMPULSE_Z])
+        out["kick_energy"] = float(a[L.F_KICK_ENERGY])
+        count = np.bincount(w.pi[:, L.SPECIES], minlength=L.N_SPECIES)
+        for x in range(L.N_SPECIES):
+            for y in range(x, L.N_SPECIES):
+                if count[x] >= 1 + (x == y) and count[y] >= 1:
+                    out[f"collisions_{SPECIES_LABELS[x]}_{SPECIES_LABELS[y]}"] = \
+                        int(w.pairs[x, y])
+        return out
+
+    def min_gap(self):
+        """(smallest (r_ij - sigma_ij)/sigma_ij, i, j) of the current state."""
+        g, i, j = _min_gap(self.world, self.params)
+        return float(g), int(i), int(j)
+
+
+def _t_of_s(s, gamma):
+    if gamma == 0:
+        return s
+    return -math.log1p(-gamma * s) / gamma if gamma * s < 1 else math.inf
