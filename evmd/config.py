@@ -32,6 +32,7 @@ BOUNDARIES = ("periodic", "periodic-x", "walls")
 DRIVING_KINDS = ("auto", "single", "pair", "none")
 COLLAPSE_GUARDS = ("tc", "velocity", "both", "none")
 CONTACT_MODELS = ("jenkins-mancini", "luding")
+AMPLITUDE_MODELS = ("enskog", "measured")
 INTRUDER_POSITIONS = ("center", "left")
 PACKING_PROTOCOLS = ("lubachevsky-stillinger",)
 EQUILIBRATION_DYNAMICS = ("elastic", "run")
@@ -103,6 +104,16 @@ class Driving:
     """[R_s] pair kicks: partners have a gap r - sigma below this"""
     contact_model: str = "jenkins-mancini"
     """contact values for omega_E: "jenkins-mancini" | "luding" """
+    amplitude: Any = "enskog"
+    """[m_s R_s/time] p_dr: "enskog" (Eq. 7 with omega_E of the contact model: the paper) |
+    "measured" (from the stationary energy balance measured in a calibration run from the
+    start state, iterated; evmd.model.calibration) | a number > 0"""
+    calibration_time: float = 20.0
+    """[time] length of one calibration round (amplitude = "measured"); its second half is
+    measured"""
+    calibration_rounds: int = 3
+    """calibration rounds (amplitude = "measured"), each continuing the one before with the
+    p_dr it gave"""
 
 
 @dataclass
@@ -376,7 +387,8 @@ def _coerce(name, val, default):
             raise ConfigError(f"{name} must be a number, got {val!r}")
         return float(val)
     if isinstance(default, str) and not isinstance(val, str) and name not in (
-            "driving.frequency", "intruder.kick_interval", "intruder.position"):
+            "driving.frequency", "driving.amplitude", "intruder.kick_interval",
+            "intruder.position"):
         raise ConfigError(f"{name} must be a string, got {val!r}")
     if isinstance(val, numbers.Real) and not _is_bool(val):
         return float(val)
@@ -437,6 +449,14 @@ def validate(cfg: Config, plan: bool = True) -> None:
            "a finite number > 0 [R_s]")
     _check("driving.contact_model", dr.contact_model, dr.contact_model in CONTACT_MODELS,
            " | ".join(CONTACT_MODELS))
+    _check("driving.amplitude", dr.amplitude,
+           dr.amplitude in AMPLITUDE_MODELS or (_finite(dr.amplitude) and dr.amplitude > 0),
+           '"enskog" | "measured" | a finite number > 0 [m_s R_s/time]')
+    _check("driving.calibration_time", dr.calibration_time,
+           _finite(dr.calibration_time) and dr.calibration_time > 0, "a finite number > 0 [time]")
+    _check("driving.calibration_rounds", dr.calibration_rounds,
+           isinstance(dr.calibration_rounds, int) and dr.calibration_rounds >= 1,
+           "an integer >= 1")
     _check("intruder.radius", it.radius, _finite(it.radius) and it.radius > 0, "a finite number > 0")
     _check("intruder.mass", it.mass, _finite(it.mass) and it.mass > 0, "a finite number > 0")
     _check("intruder.force", it.force, _finite(it.force), "a finite number")

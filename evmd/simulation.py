@@ -8,8 +8,8 @@ operations on triggers.
     print(sim.state.temperature(), sim.counters["collisions"])
 
 A run is a pure function of (config, seed): the seed feeds one numpy SeedSequence whose
-children drive the start state (child 0) and the event loop (child 1); nothing global is
-touched.
+children drive the start state (child 0), the event loop (child 1) and the calibration of
+the driving amplitude (child 2, evmd.model.calibration); nothing global is touched.
 
 Operations (samplers, writers, checkpointing) are attached with ``add_operation`` on a
 trigger (evmd.operations.triggers.Periodic: every multiple of the operation's ``interval``);
@@ -31,9 +31,10 @@ from evmd.init.start import start_state
 from evmd.interrupt import InterruptGuard
 from evmd.io.checkpoint import check_layout
 from evmd.kernels import layout as L
+from evmd.model.calibration import driving_amplitude
 from evmd.model.eventloop import EventLoop, SimulationError
-from evmd.model.setup import (Derived, build_loop, engine_params, restore_world, seed_sequence,
-                              validate_state, watchdog_hint, with_prefetch)
+from evmd.model.setup import (Derived, build_loop, derive, engine_params, restore_world,
+                              seed_sequence, validate_state, watchdog_hint, with_prefetch)
 from evmd.model.state import INTRUDER, Box, State
 from evmd.operations.triggers import Periodic
 
@@ -60,13 +61,14 @@ class Simulation:
     def __init__(self, config=None, seed=None, state: State | None = None):
         cfg = as_config(config)
         seq = seed_sequence(cfg.run.seed if seed is None else seed)
-        init_seq, loop_seq = seq.spawn(2)
+        init_seq, loop_seq, calibration_seq = seq.spawn(3)
         if state is None:
             state = start_state(cfg, np.random.default_rng(init_seq))
         else:
             state = state.copy()
         validate_state(state)
-        loop, derived = build_loop(cfg, state, loop_seq)
+        derived = driving_amplitude(cfg, state, derive(cfg, state), calibration_seq)
+        loop, _ = build_loop(cfg, state, loop_seq, der=derived)
         self._assemble(cfg, int(seq.entropy), tuple(int(k) for k in seq.spawn_key),
                        dict(state.meta), derived, loop)
 

@@ -234,3 +234,40 @@ def test_kick_interval_convergence_quick():
 def test_kick_interval_convergence_precise():
     """The same at ~0.5% precision (32 members x 400 time units each)."""
     _assert_kick_interval_converged(members=32, duration=400.0)
+
+
+def test_measured_amplitude_reaches_the_target_temperature():
+    """driving.amplitude = "measured" (evmd.model.calibration): the stationary temperature is
+    the target within 4 blocking sem, where Eq. (7) with omega_E misses it (eta = 0.6,
+    eps = 0.7, gamma = 0.1: collisions dominate the dissipation and dissipate less per
+    collision than molecular chaos says; measured T = 1.08 +- 0.006 with N = 600, seed 1).
+    The reference is the target itself: the calibration's purpose. Its residual error is the
+    noise of the last calibration round (sem of T over 10 time units at N = 600, ~0.01),
+    inside the tolerance."""
+    from evmd.analysis import mean_sem
+
+    base = {"system": {"n": 600, "packing_fraction": 0.6},
+            "dynamics": {"restitution": 0.7, "friction": 0.1},
+            "run": {"duration": 60.0, "equilibration": 5.0, "sample_interval": 0.2}}
+    temps = {}
+    for amplitude in ("enskog", "measured"):
+        sim = Simulation(dict(base, driving={"amplitude": amplitude}), seed=1)
+        rec = sim.add_operation(ObservableRecorder(0.2))
+        sim.run(until=65.0)
+        a = rec.arrays()
+        temps[amplitude] = mean_sem(a["temperature"][a["time"] >= 5.0])
+        if amplitude == "measured":
+            cal = sim.derived.calibration
+            assert len(cal) == 3 and sim.derived.kick_amplitude_source == "measured"
+            assert sim.derived.kick_amplitude == cal[-1]["next_kick_amplitude"]
+    ens, meas = temps["enskog"], temps["measured"]
+    assert abs(ens.mean - 1.0) > 4 * ens.sem, ens  # the effect the option corrects
+    assert abs(meas.mean - 1.0) < 4 * meas.sem, meas
+
+
+def test_given_amplitude_is_used_as_is():
+    sim = Simulation({"system": {"n": 200, "packing_fraction": 0.3},
+                      "dynamics": {"restitution": 0.8, "friction": 1.0},
+                      "driving": {"amplitude": 0.25}}, seed=1)
+    assert sim.derived.kick_amplitude == 0.25 and sim.prm.kick_amplitude == 0.25
+    assert sim.derived.kick_amplitude_source == "given"

@@ -13,7 +13,7 @@ production engine schedules at the start (kicks, force kicks). The cell-grid rul
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
@@ -62,6 +62,11 @@ class Derived:
     window_z: int
     expected_event_rate: float
     """rough events per unit time, for the watchdog [1/time]"""
+    kick_amplitude_source: str = "enskog"
+    """where kick_amplitude comes from: "enskog" (Eq. 7 with omega_E), "given" (a number),
+    "measured" (Eq. 7 with the measured collision frequency, evmd.model.calibration)"""
+    calibration: list = field(default_factory=list)
+    """the calibration runs of amplitude = "measured" (p_dr, T and collision frequency each)"""
 
     def to_dict(self):
         return asdict(self)
@@ -93,8 +98,14 @@ def derive(cfg: Config, state: State) -> Derived:
         else:
             kind = "none"
     f_dr = omega if cfg.driving.frequency == "enskog" else float(cfg.driving.frequency)
-    p_dr = theory.driving_amplitude(cfg.driving.temperature, d.friction, d.restitution,
-                                    omega, m_eff, f_dr) if kind != "none" else 0.0
+    amplitude = cfg.driving.amplitude
+    if kind == "none":
+        p_dr = 0.0
+    elif isinstance(amplitude, str):  # "enskog"; "measured" starts from it (calibration.py)
+        p_dr = theory.driving_amplitude(cfg.driving.temperature, d.friction, d.restitution,
+                                        omega, m_eff, f_dr)
+    else:
+        p_dr = float(amplitude)
     if kind != "none" and p_dr == 0.0:
         kind = "none"
     it = cfg.intruder
@@ -115,8 +126,10 @@ def derive(cfg: Config, state: State) -> Derived:
     rate = n * (omega / 2 + f_dr * (kind != "none") + 4.0 * v_th / w_min)
     if math.isfinite(force_dt):
         rate += 1.0 / force_dt
+    source = amplitude if isinstance(amplitude, str) else "given"
     return Derived(box.lx, box.lz, n, eta, omega, m_eff, kind, f_dr if kind != "none" else 0.0,
-                   p_dr, force_dt, ncx, ncz, box.lx / ncx, box.lz / ncz, winx, winz, rate)
+                   p_dr, force_dt, ncx, ncz, box.lx / ncx, box.lz / ncz, winx, winz, rate,
+                   source)
 
 
 # ----------------------------------------------------------------------------- cell grid
