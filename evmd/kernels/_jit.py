@@ -8,27 +8,48 @@ measured: 314 -> 210 ns per prediction at N=2000, eta=0.7). ``_nrt`` is a privat
 option; if a numba release drops it we fall back to the default, which is slower but gives
 bitwise the same results. EVMD_NUMBA_NRT=1 forces the default (for debugging).
 
-The on-disk cache is keyed on the sources of *all* kernel modules, not only the module that
-defines a kernel. numba's own key is the defining file alone, but the kernels inline each
-other across modules (engine.predict inlines cells.scan_block and dynamics.pair_contact_ds):
-with numba's key, editing cells.py left engine.predict running the old code from the cache
-(seen: a reverted experiment kept its speed until the cache was deleted).
+Cache key. numba's own key of a cached kernel is the defining file, the signature, the CPU
+and the bytecode; it leaves out the compile options (``_nrt``, ``inline``) and the
+llvmlite version, and its file key sees only the defining module. Both matter here:
+
+* the kernels inline each other across modules (engine.predict inlines cells.scan_block and
+  dynamics.pair_contact_ds): with numba's key, editing cells.py left engine.predict running
+  the old code from the cache (seen: a reverted experiment kept its speed until the cache was
+  deleted);
+* with numba's key, EVMD_NUMBA_NRT=1 on a warm cache loaded the NRT-off machine code.
+
+So the freshness stamp of every kernel (``cache_stamp``) is the SHA-256 of all kernel sources
+plus the numba and llvmlite versions, the numba settings that change code generation
+(NUMBA_OPT, NUMBA_BOUNDSCHECK) and the decorator's options; and the cache file name carries a
+tag of everything but the sources, so the NRT-on and NRT-off caches live side by side instead
+of overwriting each other.
+
+Private numba internals used (tested with numba 0.68.1 / llvmlite 0.50.0; pyproject.toml
+bounds numba to that minor release): the ``_nrt`` option, ``caching.CacheImpl`` (``_CacheImpl`` before 0.61) with its
+``_locator_classes``, ``caching.CompileResultCacheImpl`` / ``FunctionCache`` and the
+dispatcher's ``_cache`` attribute. They are checked once at import (``_check_internals``);
+if one is not as expected, evmd warns once and uses numba's default (per-file cache key,
+NRT on): slower and the cache must then be deleted by hand after editing a kernel module,
+but the results are bitwise the same.
 """
 
+import functools
 import hashlib
 import os
 import warnings
 from pathlib import Path
 
+import llvmlite
 import numba as nb
+import numpy as np
 from numba.core import caching
 
 KERNEL_DIR = Path(__file__).resolve().parent
 
 
 def sources_stamp(directory=KERNEL_DIR):
-    """SHA-256 over the names and contents of every ``*.py`` in ``directory``: the cache key
-    of every kernel defined there."""
+    """SHA-256 over the names and contents of every ``*.py`` in ``directory``: the part of
+    the cache key of every kernel defined there that follows the sources."""
     h = hashlib.sha256()
     for path in sorted(Path(directory).glob("*.py")):
         h.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
@@ -38,44 +59,102 @@ def sources_stamp(directory=KERNEL_DIR):
 _STAMP = sources_stamp()
 
 
+def _options_key(options) -> tuple:
+    """Compile options as a hashable, ordered key."""
+    return tuple(sorted((str(k), repr(v)) for k, v in dict(options).items()))
+
+
+def cache_stamp(options) -> tuple:
+    """Freshness stamp of a kernel compiled with ``options`` (the njit keyword arguments):
+    kernel sources, numba and llvmlite versions, code-generation settings and options. A
+    cached kernel whose stamp differs is compiled again."""
+    return _stamp_of_key(_options_key(options))
+
+
+def _stamp_of_key(options_key: tuple) -> tuple:
+    return ("evmd-kernels", _STAMP, ("numba", nb.__version__),
+            ("llvmlite", llvmlite.__version__),
+            ("config", ("OPT", repr(nb.config.OPT)), ("BOUNDSCHECK", repr(nb.config.BOUNDSCHECK))),
+            ("options", options_key))
+
+
+def _tag(stamp) -> str:
+    """Short tag of a stamp without its sources part: in the cache file name, so that the
+    caches of different options or versions do not overwrite each other."""
+    return hashlib.sha256(repr(stamp[2:]).encode()).hexdigest()[:10]
+
+
 class _KernelsStamp:
     """Mixin for numba cache locators: the freshness stamp of a kernel is that of the
-    whole kernels package."""
+    whole kernels package with the kernel's options (``_stamp``, set per subclass)."""
+
+    _stamp = None
 
     def get_source_stamp(self):
-        return ("evmd-kernels", _STAMP)
+        return self._stamp
+
+    def get_disambiguator(self):
+        return f"{super().get_disambiguator()}-{_tag(self._stamp)}"
 
 
-def _cache_class():
-    """A numba FunctionCache whose locators (numba's own, in numba's order) carry the
-    package-wide stamp; None if this numba's (private) cache classes are not as expected."""
+@functools.lru_cache(maxsize=None)
+def _cache_class(options_key: tuple):
+    """A numba FunctionCache whose locators (numba's own, in numba's order) carry the stamp
+    of ``options_key``. Raises AttributeError/TypeError if numba's classes are not as
+    expected."""
+    impl_base = getattr(caching, "CacheImpl", None) or caching._CacheImpl  # numba < 0.61
+    stamp = _stamp_of_key(options_key)
+    mixin = type("_Stamp", (_KernelsStamp,), {"_stamp": stamp, "__module__": __name__})
+    locators = [type("Kernels" + b.__name__, (mixin, b), {"__module__": __name__})
+                for b in impl_base._locator_classes]
+
+    class _Impl(caching.CompileResultCacheImpl):
+        _locator_classes = locators
+
+    class _Cache(caching.FunctionCache):
+        _impl_class = _Impl
+
+    return _Cache
+
+
+def _cache_probe(a):  # a function for _check_internals to attach a cache to
+    return a
+
+
+def _check_internals() -> bool:
+    """Whether this numba's cache classes and dispatcher are as this module expects: a cache
+    built from ``_cache_class`` carries the stamp into numba's index file and the dispatcher
+    reads its cache from ``_cache``."""
     try:
-        impl_base = getattr(caching, "CacheImpl", None) or caching._CacheImpl  # numba < 0.61
-        locators = [type("Kernels" + b.__name__, (_KernelsStamp, b), {"__module__": __name__})
-                    for b in impl_base._locator_classes]
-
-        class _Impl(caching.CompileResultCacheImpl):
-            _locator_classes = locators
-
-        class _Cache(caching.FunctionCache):
-            _impl_class = _Impl
-
-        return _Cache
-    except (AttributeError, TypeError):
-        warnings.warn("evmd: this numba's cache classes are not as expected; kernels are "
-                      "cached per file, so after editing evmd/kernels/ delete its __pycache__")
-        return None
+        cache = _cache_class(())(_cache_probe)
+        locator = cache._impl.locator
+        disp = nb.njit(_cache_probe)
+        if not isinstance(disp._cache, caching.NullCache):
+            return False
+        disp._cache = cache
+        return (isinstance(locator, _KernelsStamp)
+                and cache._cache_file._source_stamp == cache_stamp({})
+                and _tag(cache_stamp({})) in cache._cache_file._index_name
+                and disp.stats.cache_path == cache.cache_path
+                and callable(disp.enable_caching))
+    except Exception:  # any change of the private layout
+        return False
 
 
-_CACHE = _cache_class()
+CACHE_OK = _check_internals()
+if not CACHE_OK:
+    warnings.warn(f"evmd: numba {nb.__version__}'s cache classes are not as evmd expects; "
+                  f"kernels are cached with numba's default key (per file, compile options "
+                  f"ignored): after editing evmd/kernels/ or changing EVMD_NUMBA_NRT delete "
+                  f"evmd/kernels/__pycache__", stacklevel=2)
 
 
-def _enable_cache(dispatcher):
-    """Give ``dispatcher`` a numba function cache keyed on all kernel sources."""
-    if _CACHE is None:
+def _enable_cache(dispatcher, options):
+    """Give ``dispatcher`` a numba function cache keyed on all kernel sources and options."""
+    if not CACHE_OK:
         dispatcher.enable_caching()
     else:
-        dispatcher._cache = _CACHE(dispatcher.py_func)
+        dispatcher._cache = _cache_class(_options_key(options))(dispatcher.py_func)
 
 
 def _nrt_off_supported():
@@ -87,17 +166,22 @@ def _nrt_off_supported():
             a[0] += 1.0
             return a[0]
 
-        import numpy as np
-
-        return _probe(np.zeros(1)) == 1.0
+        if _probe(np.zeros(1)) == 1.0:
+            return True
     except Exception:  # numba without the option
-        return False
+        pass
+    warnings.warn(f"evmd: numba {nb.__version__} does not accept the private option "
+                  f"_nrt=False; kernels run with reference counting (slower, same results)",
+                  stacklevel=2)
+    return False
 
 
 NRT_OFF = _nrt_off_supported()
 _OPTS = {}
 if NRT_OFF:
     _OPTS["_nrt"] = False
+
+_KERNELS = []  # every dispatcher made by ``kernel``, in definition order
 
 
 def kernel(fn=None, *, inline=False):
@@ -108,10 +192,46 @@ def kernel(fn=None, *, inline=False):
 
     def wrap(f):
         dispatcher = nb.njit(**opts)(f)
-        _enable_cache(dispatcher)
+        _enable_cache(dispatcher, opts)
+        _KERNELS.append(dispatcher)
         return dispatcher
 
     return wrap(fn) if fn is not None else wrap
+
+
+def cache_is_warm(dispatchers=None) -> bool:
+    """Whether ``dispatchers`` (default: the event-loop kernels a run compiles first,
+    engine.start and engine.advance) are compiled in this process or have machine code for
+    this CPU in the on-disk cache, fresh for the current sources and options. False when in
+    doubt (the answer only decides whether to say that compiling takes a while)."""
+    if dispatchers is None:
+        from evmd.kernels import engine
+        dispatchers = (engine.start, engine.advance)
+    try:
+        for d in dispatchers:
+            if d.overloads:
+                continue
+            index = d._cache._cache_file._load_index()
+            magic = d.targetctx.codegen().magic_tuple()
+            if not any(key[1] == magic for key in index):
+                return False
+        return True
+    except Exception:  # numba's default cache (NullCache) or another layout
+        return False
+
+
+COMPILE_NOTICE = "evmd: compiling the kernels (first use; cached afterwards)..."
+
+
+def announce_compilation(stream=None) -> bool:
+    """Print COMPILE_NOTICE once to ``stream`` (default stderr) if the kernels are not
+    compiled yet (cache_is_warm() False); returns whether it printed."""
+    import sys
+
+    if cache_is_warm():
+        return False
+    print(COMPILE_NOTICE, file=stream or sys.stderr, flush=True)
+    return True
 
 
 # --- a hardware hint the kernels use (numba has no prefetch of its own)
