@@ -1,7 +1,8 @@
 """`crosscheck run CASE --out DIR [--quick]`: evmd against LAMMPS soft disks.
 
-Errors in the input (unknown case, existing output, bad values) end with one line on stderr
-and exit status 2.
+Errors in the input (unknown case, existing output, bad values) and a missing crosscheck
+extra (LAMMPS, MDAnalysis: pip install 'evmd[crosscheck]') end with one line on stderr and
+exit status 2.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from typing import Optional
 import typer
 
 from crosscheck.cases import CASES, RUNNERS
-from crosscheck.lammps_env import LammpsUnavailable
+from crosscheck.lammps_env import LammpsUnavailable, missing_extra
 from crosscheck.runner import LammpsRunError
 from evmd.config import ConfigError
 
@@ -44,6 +45,8 @@ def run(case: str = typer.Argument(..., help=f"one of: {', '.join(CASES)}"),
 
     if case not in CASES:
         _fail(f"case {case!r} unknown; allowed: {', '.join(CASES)}")
+    if missing_extra():
+        _fail(missing_extra())
     if (out / "report.json").exists() and not overwrite:
         _fail(f"{out}/report.json exists; use --overwrite or another --out")
     if nprocs is not None and nprocs < 1:
@@ -66,6 +69,8 @@ def info():
     """Show where LAMMPS, its binary and the inputs are."""
     from crosscheck import lammps_env as le
 
+    if missing_extra():
+        _fail(missing_extra())
     try:
         lmp = le.new_lammps()
         typer.echo(f"LAMMPS {lmp.version()} in-process OK")

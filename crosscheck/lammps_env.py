@@ -21,6 +21,37 @@ class LammpsUnavailable(RuntimeError):
     """The LAMMPS wheel (or its MPI library) cannot be loaded."""
 
 
+INSTALL_HINT = ("pip install 'evmd[crosscheck]' (in a source tree: pip install '.[crosscheck]'; "
+                "the test extra '.[test]' includes it)")
+
+
+def missing_extra() -> str | None:
+    """None if LAMMPS and MDAnalysis (evmd's crosscheck extra) are installed, else one line
+    naming what is missing and how to install it."""
+    import importlib.util
+
+    missing = []
+    for name in ("lammps", "MDAnalysis"):
+        try:
+            found = importlib.util.find_spec(name) is not None
+        except (ImportError, ValueError):
+            found = False
+        if not found:
+            missing.append(name)
+    if not missing:
+        return None
+    return (f"crosscheck needs {' and '.join(missing)}, which evmd installs only with its "
+            f"crosscheck extra: {INSTALL_HINT}")
+
+
+def require_extra() -> None:
+    """Raise LammpsUnavailable (one line, with the install command) if the crosscheck extra
+    is not installed."""
+    msg = missing_extra()
+    if msg is not None:
+        raise LammpsUnavailable(msg)
+
+
 def mpi_library() -> Path:
     """Path of the mpich library the wheel's liblammps.so needs."""
     return Path(sys.prefix) / "lib" / "libmpi.so.12"
@@ -32,17 +63,18 @@ def _preload_mpi() -> None:
     if not lib.exists():
         raise LammpsUnavailable(
             f"{lib} is missing: install the LAMMPS wheel with its MPI extra into this "
-            f"environment (pip install 'lammps[mpi]')")
+            f"environment: {INSTALL_HINT}")
     ctypes.CDLL(str(lib), mode=ctypes.RTLD_GLOBAL)
 
 
 def lammps_class():
     """The ``lammps.lammps`` class, with libmpi preloaded."""
+    require_extra()
     _preload_mpi()
     try:
         from lammps import lammps
     except ImportError as exc:  # pragma: no cover - depends on the installation
-        raise LammpsUnavailable(f"cannot import the lammps module ({exc})") from None
+        raise LammpsUnavailable(f"cannot import the lammps module ({exc}); {INSTALL_HINT}") from None
     return lammps
 
 
@@ -59,7 +91,7 @@ def lammps_binary() -> Path:
 
     spec = importlib.util.find_spec("lammps")
     if spec is None or not spec.submodule_search_locations:
-        raise LammpsUnavailable("the lammps Python package is not installed")
+        raise LammpsUnavailable(f"the lammps Python package is not installed: {INSTALL_HINT}")
     exe = Path(list(spec.submodule_search_locations)[0]) / "lmp"
     if not exe.exists():
         raise LammpsUnavailable(f"{exe} does not exist (unexpected layout of the lammps wheel)")

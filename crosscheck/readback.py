@@ -18,6 +18,9 @@ def read_frames(dump, dt: float, t0: float = 0.0):
     """Frames of a ``dump custom ... id type x y z vx vy vz radius mass`` file: a list of
     (time [time], positions (N, 2) [R_s], velocities (N, 2) [R_s/time], masses (N,), species
     (N,)), atoms in id order (= evmd order)."""
+    from crosscheck.lammps_env import require_extra
+
+    require_extra()
     import MDAnalysis as mda
 
     with warnings.catch_warnings():

@@ -25,6 +25,7 @@ from evmd.io.runfile import RunData, RunFileError
 from evmd.jobs.run import RunBusyError, RunExistsError, RunWriteError
 from evmd.jobs.run import resume as resume_run
 from evmd.jobs.run import run as run_config
+from evmd.kernels._jit import announce_compilation
 from evmd.simulation import SimulationError
 
 # no rich markup: help texts hold units and sections in brackets ([time], [packing])
@@ -42,20 +43,32 @@ def _fail(exc) -> None:
 
 EXAMPLES = Path(__file__).parent / "examples"
 MAIN_JOB = "intruder"
+EXAMPLE_NAMES = sorted(p.stem for p in EXAMPLES.glob("*.toml"))
+_EXAMPLE_HELP = (f"a built-in example config by name: {', '.join(EXAMPLE_NAMES)} "
+                 f"({MAIN_JOB} is the main job)")
 
 
 def _example(name: str) -> Path:
     path = EXAMPLES / f"{name}.toml"
-    if not path.exists():
-        names = ", ".join(sorted(p.stem for p in EXAMPLES.glob("*.toml")))
-        raise ConfigError(f"--example {name!r} unknown; available: {names}")
+    if name not in EXAMPLE_NAMES or not path.exists():
+        raise ConfigError(f"--example = {name!r} is not allowed; allowed: "
+                          f"{', '.join(EXAMPLE_NAMES)}")
     return path
+
+
+def _job_config(config, example):
+    """The config file of `evmd run` and `evmd config`: CONFIG, else --example NAME, else
+    the main job (examples/intruder.toml)."""
+    if config is not None and example is not None:
+        raise ConfigError(f"CONFIG = {config} and --example = {example!r} given; allowed: "
+                          f"one of them")
+    return config if config is not None else _example(example or MAIN_JOB)
 
 
 @app.command()
 def run(config: Optional[Path] = typer.Argument(
             None, help="TOML config; omitted: the built-in main job (examples/intruder.toml)"),
-        example: Optional[str] = typer.Option(None, help="run a built-in example config by name"),
+        example: Optional[str] = typer.Option(None, help=_EXAMPLE_HELP),
         out: Path = typer.Option(Path("evmd-run"), "--out", "-o", help="output directory"),
         seed: Optional[int] = typer.Option(None, help="root seed (default: run.seed)"),
         overwrite: bool = typer.Option(False, help="replace a run already in --out"),
@@ -65,15 +78,12 @@ def run(config: Optional[Path] = typer.Argument(
                                                         "stderr is not a terminal")):
     """Run a simulation and write OUT/run.h5."""
     def job():
-        nonlocal config
-        if config is not None and example is not None:
-            raise ConfigError(f"CONFIG = {config} and --example = {example!r} given; allowed: "
-                              f"one of them")
-        if config is None:
-            config = _example(example or MAIN_JOB)
-            if not quiet:
-                typer.echo(f"evmd: running the built-in config {config}", err=True)
-        return run_config(load_config(config), out, seed=seed, overwrite=overwrite, quiet=quiet,
+        path = _job_config(config, example)
+        if config is None and not quiet:
+            typer.echo(f"evmd: running the built-in config {path}", err=True)
+        if not quiet:
+            announce_compilation()  # once, if the numba cache is cold (40-90 s)
+        return run_config(load_config(path), out, seed=seed, overwrite=overwrite, quiet=quiet,
                           progress_interval=progress_every)
     _simulate(job, out, summary)
 
@@ -93,12 +103,21 @@ def summary_cmd(run_dir: Path = typer.Argument(..., help="run directory (or run.
 
 
 @app.command("config")
-def config_cmd(config: Optional[Path] = typer.Argument(None, help="TOML config to resolve"),
+def config_cmd(config: Optional[Path] = typer.Argument(
+                   None, help="TOML config to resolve; omitted: the main job that `evmd run` "
+                              "runs (examples/intruder.toml)"),
+               example: Optional[str] = typer.Option(None, help=_EXAMPLE_HELP),
+               defaults: bool = typer.Option(False, "--defaults",
+                                             help="the library defaults (evmd.Config())"),
                as_json: bool = typer.Option(False, "--json", help="JSON, without comments")):
     """Print the resolved configuration (defaults filled in) as TOML, each key with its unit,
-    meaning and range as a comment: `evmd config > my.toml` is a config to edit."""
+    meaning and range as a comment: `evmd config > my.toml` is a config to edit. With no
+    argument it is the config `evmd run` (no argument) runs."""
     try:
-        cfg = load_config(config) if config is not None else Config()
+        if defaults and (config is not None or example is not None):
+            raise ConfigError("--defaults is not allowed with CONFIG or --example; allowed: "
+                              "one of them")
+        cfg = Config() if defaults else load_config(_job_config(config, example))
     except USER_ERRORS as exc:
         _fail(exc)
     typer.echo(json.dumps(cfg.to_dict(), indent=2) if as_json else to_toml(cfg))
@@ -154,8 +173,11 @@ def resume_cmd(run_dir: Path = typer.Argument(..., help="run directory"),
                progress_every: float = typer.Option(30.0, help="seconds between status lines "
                                                                "when stderr is not a terminal")):
     """Continue a run from its last checkpoint (bitwise the uninterrupted run)."""
-    _simulate(lambda: resume_run(run_dir, until=until, quiet=quiet,
-                                 progress_interval=progress_every), run_dir, summary)
+    def job():
+        if not quiet:
+            announce_compilation()  # once, if the numba cache is cold (40-90 s)
+        return resume_run(run_dir, until=until, quiet=quiet, progress_interval=progress_every)
+    _simulate(job, run_dir, summary)
 
 
 @app.command("plot")
@@ -173,19 +195,28 @@ def plot_cmd(run_dir: Path = typer.Argument(..., help="run directory (or run.h5)
 
 @app.command("export")
 def export_cmd(run_dir: Path = typer.Argument(..., help="run directory (or run.h5)"),
-               to: str = typer.Option("lammps-dump", "--to", help="format: lammps-dump"),
+               to: str = typer.Option("lammps-dump", "--to",
+                                      help="format: lammps-dump (OVITO, VMD, MDAnalysis) | gsd "
+                                           "(HOOMD-blue, freud, OVITO)"),
                out: Optional[Path] = typer.Option(None, "--out", "-o", help="output file"),
-               unwrapped: bool = typer.Option(False, help="write unwrapped xu yu zu instead of "
-                                                          "wrapped x y z with images ix iy iz")):
-    """Export the trajectory (or the final state) for OVITO, VMD, MDAnalysis."""
-    from evmd.io.export import FORMATS, lammps_dump
+               dt: Optional[float] = typer.Option(
+                   None, help="[time] per step: step = round(t / dt) (default: "
+                              "output.trajectory_interval); give readers the same dt"),
+               unwrapped: bool = typer.Option(False, help="lammps-dump: write unwrapped xu yu "
+                                                          "zu instead of wrapped x y z with "
+                                                          "images ix iy iz"),
+               time: bool = typer.Option(False, "--time", help="lammps-dump: an ITEM: TIME "
+                                                               "line per frame (OVITO reads it; "
+                                                               "MDAnalysis cannot)")):
+    """Export the trajectory (or the final state) for OVITO, VMD, MDAnalysis, HOOMD-blue,
+    freud (evmd.io.export documents the conventions and caveats)."""
+    from evmd.io.export import export
     try:
-        if to not in FORMATS:
-            raise ConfigError(f"--to = {to!r} is not allowed; allowed: {' | '.join(FORMATS)}")
-        path, n = lammps_dump(run_dir, out, unwrapped=unwrapped)
+        path, n, used = export(run_dir, to, out, dt=dt, unwrapped=unwrapped, time=time)
     except USER_ERRORS as exc:
         _fail(exc)
-    typer.echo(f"{path}: {n} frame(s)")
+    typer.echo(f"{path}: {n} frame(s), step = round(t / dt) with dt = {used!r} (MDAnalysis: "
+               f"Universe(..., dt={used!r}))")
 
 
 def _grid_value(text: str):

@@ -54,8 +54,10 @@ def snapshot(run_dir) -> dict:
     out = {}
     with h5py.File(os.path.join(run_dir, "run.h5"), "r") as h5:
         for g in ("observables", "final_state", "checkpoint/world"):
-            for k, ds in h5[g].items():
-                out[f"{g}/{k}"] = ds[()]
+            def add(name, obj, g=g):  # every dataset (observables: {step, time, value} groups)
+                if isinstance(obj, h5py.Dataset):
+                    out[f"{g}/{name}"] = obj[()]
+            h5[g].visititems(add)
         for el in ("position", "velocity", "image"):
             for k in ("value", "step", "time"):
                 out[f"traj/{el}/{k}"] = h5[f"particles/all/{el}/{k}"][()]
@@ -76,7 +78,8 @@ def assert_bitwise(a: dict, b: dict, min_samples=10):
     differ = [k for k in a if not (same_bytes(a[k], b[k]) if isinstance(a[k], np.ndarray)
                                    else a[k] == b[k])]
     assert not differ, f"not bitwise equal: {differ}"
-    assert len(a["observables/time"]) >= min_samples and len(a["traj/position/value"]) >= 5
+    assert len(a["observables/temperature/value"]) >= min_samples
+    assert len(a["traj/position/value"]) >= 5
 
 
 def toml_text(cfg: evmd.Config) -> str:
@@ -377,7 +380,10 @@ def test_resume_refuses_other_observables(tmp_path):
     is refused before anything runs, instead of mixing columns."""
     evmd.run(with_run(DRIVEN["pair-walls"], 0.2, traj=0.0), tmp_path / "r")
     with h5py.File(tmp_path / "r" / "run.h5", "r+") as h5:
-        h5["observables/old_field"] = h5["observables/time"][()]
+        old = h5.create_group("observables/old_field")
+        for k in ("step", "time"):
+            old[k] = h5[f"observables/temperature/{k}"]
+        old["value"] = h5["observables/temperature/value"][()]
     before = (tmp_path / "r" / "run.h5").read_bytes()
     with pytest.raises(evmd.RunFileError, match="another evmd version"):
         evmd.resume(tmp_path / "r", until=0.4)

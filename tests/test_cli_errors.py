@@ -315,4 +315,4 @@ def test_write_failure_is_one_message_and_resumable(tmp_path, finished_run, monk
     res = invoke(["resume", out, "--no-summary", "-q"])
     assert res.exit_code == 0, res.stderr
     with h5py.File(out / "run.h5", "r") as h5:
-        assert h5.attrs["complete"] and len(h5["observables/time"]) == 7
+        assert h5.attrs["complete"] and len(h5["observables/temperature/time"]) == 7

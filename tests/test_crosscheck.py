@@ -18,6 +18,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from crosscheck.lammps_env import missing_extra
+
+if missing_extra():  # LAMMPS and MDAnalysis come with the crosscheck extra
+    pytest.skip(missing_extra(), allow_module_level=True)
+
 import evmd
 from crosscheck import analysis as A
 from crosscheck import runner

@@ -32,8 +32,8 @@ def test_h5md_layout(run_dir):
     with h5py.File(run_dir / "run.h5", "r") as h5:
         assert list(h5["h5md"].attrs["version"]) == [1, 1]
         assert h5["h5md/author"].attrs["name"]
-        assert h5["h5md/creator"].attrs["name"] == "evmd"
-        assert h5["h5md/creator"].attrs["version"] == evmd.__version__
+        assert h5["h5md/creator"].attrs["name"] == b"evmd"  # fixed-length strings: bytes
+        assert h5["h5md/creator"].attrs["version"] == evmd.__version__.encode()
         box = h5["particles/all/box"]
         assert box.attrs["dimension"] == 2
         assert [b.decode() for b in box.attrs["boundary"]] == ["periodic", "none"]
@@ -50,7 +50,7 @@ def test_h5md_layout(run_dir):
             assert g["time"] == h5["particles/all/position/time"]
         assert np.array_equal(h5["particles/all/position/step"][()], np.arange(frames))
         assert np.array_equal(h5["particles/all/position/time"][()], np.arange(frames) * 0.25)
-        assert h5["particles/all/position/value"].attrs["unit"] == "R_s"
+        assert h5["particles/all/position/value"].attrs["unit"] == b"R_s"
         assert h5["particles/all/species"].shape == (n,)
         assert set(h5["particles/all/species"][()]) == {0, 1, 2}
 

@@ -6,11 +6,13 @@ Layout of run.h5
                      derived (JSON: box, omega_E, p_dr, cells ...), created, complete (bool),
                      time (simulated time the file reaches) [time], target (end time of the
                      run) [time], wall_seconds, counters (JSON), start_method
-/observables/<name>  1-D float64, one entry per sample (see evmd.operations.sampler)
+/h5md                H5MD 1.1 metadata with the units module (evmd.io.h5md)
+/observables/<name>/ H5MD time-dependent elements {step, time, value}, one entry per sample
+                     (see evmd.operations.sampler and evmd.io.h5md)
 /checkpoint/         everything needed to continue the run bitwise (see evmd.checkpoint)
 /final_state/        (complete runs) positions, velocities, radii, masses, species, image,
                      attrs time, lx, lz, boundary
-/h5md, /particles/   (with output.trajectory_interval > 0) H5MD trajectory, see evmd.io.trajectory
+/particles/all/      (with output.trajectory_interval > 0) H5MD trajectory, see evmd.io.trajectory
 
 Why the file is only ever replaced, never modified: HDF5 files written in place can be left
 unreadable by a process killed mid-write (the library's metadata cache is in memory). So the
@@ -41,6 +43,7 @@ from evmd.io.checkpoint import (
     read_checkpoint,
     write_checkpoint,
 )
+from evmd.io.h5md import read_observables, write_metadata, write_observables
 from evmd.model.state import Box, State
 from evmd.operations.sampler import sample
 
@@ -142,9 +145,8 @@ class RunFile:
             a["history"] = _json(self.history)
             a["counters"] = _json(sim.counters)
             a["wall_seconds"] = sim.wall_seconds
-            obs = h5.create_group("observables")
-            for k, v in log.arrays().items():
-                obs.create_dataset(k, data=v)
+            write_metadata(h5)
+            write_observables(h5.create_group("observables"), log.arrays(), log.interval)
             write_checkpoint(h5.create_group("checkpoint"), ckpt, extra)
             if traj is not None:
                 traj.write_h5md(h5, sim)
@@ -279,7 +281,7 @@ class RunData:
                     raise RunFileError(f"{p} is not an evmd run file (format attribute "
                                        f"{h5.attrs.get('format')!r})")
                 self.attrs = dict(h5.attrs)
-                self.observables = {k: h5["observables"][k][()] for k in h5["observables"]}
+                self.observables = read_observables(h5["observables"])
                 self.final_state = read_state(h5["final_state"]) if "final_state" in h5 else None
                 self.has_checkpoint = "checkpoint" in h5
                 self.n_frames = (h5["particles/all/position/value"].shape[0]

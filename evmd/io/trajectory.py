@@ -8,14 +8,17 @@ segment never changes again. ``DIR/run.h5`` (replaced atomically at every checkp
 evmd.io.runfile) presents the sealed segments as one H5MD trajectory through HDF5 virtual datasets
 (source paths relative to run.h5, so the directory can be moved):
 
-    /h5md                        attrs version = [1, 1]; author/ (name); creator/ (name, version)
-    /particles/all/box           attrs dimension = 2, boundary = [x, z] ("periodic" | "none");
-                                 edges = [lx, lz] [R_s]
+    /h5md                        metadata and units module (evmd.io.h5md)
+    /particles/all/box           attrs dimension = 2, boundary = [x, z] ("periodic" | "none",
+                                 fixed-length strings); edges = [lx, lz] [R_s]
     /particles/all/position/     value (F, N, 2) [R_s] in [0, L) on periodic axes; step (F,)
                                  int64 = k for a frame at time k * trajectory_interval; time (F,)
     /particles/all/image/        value (F, N, 2) int64: unwrapped = position + image * edges
     /particles/all/velocity/     value (F, N, 2) [R_s/time]
     /particles/all/species, mass, radius, id   (N,), time independent
+
+Every dataset with a dimension carries the units module's ``unit`` attribute ("R_s",
+"R_s time-1", "m_s", "time"; evmd.io.h5md).
 
 ``step`` and ``time`` are one pair of datasets hard-linked into each element (H5MD allows
 sharing). The plane of the simulation is (x, z); H5MD's two axes are (x, z) in that order.
@@ -25,20 +28,19 @@ deletes it and every segment past the checkpoint, then writes those frames again
 
 from __future__ import annotations
 
-import getpass
 import re
 from pathlib import Path
 
 import h5py
 import numpy as np
 
-from evmd import __version__
 from evmd.io.checkpoint import fsync_path, replace_atomically
+from evmd.io.h5md import LENGTH, MASS, VELOCITY, fixed_strings, set_unit
 
 TRAJ_DIR = "trajectory"
 _SEG_RE = re.compile(r"^frames-(\d{9})-(\d{9})\.h5$")
 FRAME_FIELDS = {"position": np.float64, "image": np.int64, "velocity": np.float64}
-UNITS = {"position": "R_s", "velocity": "R_s/time", "time": "time"}
+UNITS = {"position": LENGTH, "velocity": VELOCITY, "time": "time"}  # image: none
 MERGE_BYTES = 64 * 2**20  # segments are merged up to this size (frames of 48 N + 16 bytes)
 
 
@@ -154,28 +156,24 @@ class TrajectoryWriter:
 
     # -- the H5MD view in run.h5
     def write_h5md(self, h5, sim):
-        """Write /h5md and /particles/all into an open run file (segments must be sealed)."""
+        """Write /particles/all into an open run file (segments must be sealed)."""
         write_h5md(h5, sim, self.segments)
 
 
 def write_h5md(h5, sim, segments):
-    md = h5.create_group("h5md")
-    md.attrs["version"] = np.array([1, 1], dtype=np.int32)
-    md.create_group("author").attrs["name"] = _user()
-    cr = md.create_group("creator")
-    cr.attrs["name"] = "evmd"
-    cr.attrs["version"] = __version__
+    """/particles/all into an open run file whose /h5md group is written
+    (evmd.io.h5md.write_metadata)."""
     part = h5.create_group("particles/all")
     box = part.create_group("box")
     box.attrs["dimension"] = np.int32(2)
-    box.attrs["boundary"] = np.array(
+    box.attrs["boundary"] = fixed_strings(
         ["periodic" if sim.box.periodic_x else "none",
-         "periodic" if sim.box.periodic_z else "none"], dtype=h5py.string_dtype("ascii", 8))
-    box.create_dataset("edges", data=np.array([sim.box.lx, sim.box.lz]))
+         "periodic" if sim.box.periodic_z else "none"], size=8)
+    set_unit(box.create_dataset("edges", data=np.array([sim.box.lx, sim.box.lz])), LENGTH)
     n = sim.n
     part.create_dataset("species", data=np.asarray(sim.species, dtype=np.int64))
-    part.create_dataset("mass", data=np.array(sim.masses))
-    part.create_dataset("radius", data=np.array(sim.radii))
+    set_unit(part.create_dataset("mass", data=np.array(sim.masses)), MASS)
+    set_unit(part.create_dataset("radius", data=np.array(sim.radii)), LENGTH)
     part.create_dataset("id", data=np.arange(n, dtype=np.int64))
     n_frames = sum(s["count"] for s in segments)
     shared = {}
@@ -187,9 +185,8 @@ def write_h5md(h5, sim, segments):
             for s in ("step", "time"):
                 part[f"{name}/{s}"] = shared[s]  # hard link (H5MD: shared step/time)
         ds = _virtual(part, f"{name}/value", name, segments, n_frames, (n, 2), dt)
-        if name in UNITS:
-            ds.attrs["unit"] = UNITS[name]
-    shared["time"].attrs["unit"] = UNITS["time"]
+        set_unit(ds, UNITS.get(name))
+    set_unit(shared["time"], UNITS["time"])
 
 
 def _virtual(parent, path, src_name, segments, n_frames, tail, dtype):
@@ -202,13 +199,6 @@ def _virtual(parent, path, src_name, segments, n_frames, tail, dtype):
         layout[s["start"]:s["start"] + s["count"]] = src
     fill = np.nan if np.issubdtype(dtype, np.floating) else -(2 ** 62)
     return parent.create_virtual_dataset(path, layout, fillvalue=fill)
-
-
-def _user():
-    try:
-        return getpass.getuser()
-    except Exception:  # no user database entry (containers)
-        return "unknown"
 
 
 def clean_segments(out_dir, keep) -> list[Path]:
