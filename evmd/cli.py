@@ -1,5 +1,5 @@
-"""Command line: `evmd run`, `evmd resume`, `evmd summary`, `evmd plot`, `evmd export` (and the
-commands other modules add).
+"""Command line: `evmd run`, `evmd resume`, `evmd summary`, `evmd plot`, `evmd export`,
+`evmd campaign ...` (evmd/campaign/cli.py) (and the commands other modules add).
 
 Every user error (bad config value, unknown key, existing output, unreadable file, a run that
 stops because the dynamics went wrong) ends with one line on stderr and exit status 2; no
@@ -9,16 +9,13 @@ traceback.
 from __future__ import annotations
 
 import json
-import math
-import os
 import sys
 from pathlib import Path
 from typing import Optional
 
 import typer
 
-from evmd.analysis.summary import KEYS as SUMMARY_KEYS
-from evmd.analysis.summary import format_table, sem_key, summarize
+from evmd.analysis.summary import format_table, summarize
 from evmd.config import Config, ConfigError, load_config, to_toml
 from evmd.io.checkpoint import CheckpointError
 from evmd.io.runfile import RunData, RunFileError
@@ -188,121 +185,15 @@ def export_cmd(run_dir: Path = typer.Argument(..., help="run directory (or run.h
     typer.echo(f"{path}: {n} frame(s)")
 
 
-def _grid_value(text: str):
-    """A --grid value: JSON where it is JSON (1e-3, true, null, [1,2]), a number where Python
-    reads one (.5), else the string itself (tc, none, walls: the config's own strings)."""
-    try:
-        return json.loads(text)
-    except ValueError:
-        pass
-    try:
-        return float(text)
-    except ValueError:
-        return text
+# `evmd campaign ...` and `evmd sweep`, its short front (evmd/campaign/cli.py)
+from evmd.campaign.cli import (
+    _parse_grid,  # noqa: E402,F401  (grid values, as tests use them)
+    sweep_cmd,  # noqa: E402
+)
+from evmd.campaign.cli import app as campaign_app  # noqa: E402
 
-
-def _split_values(text: str) -> list[str]:
-    """Split v1,v2,... at the commas outside brackets, so that [1,2] stays one value."""
-    parts, depth, cur = [], 0, ""
-    for ch in text:
-        depth += (ch in "[{") - (ch in "]}")
-        if ch == "," and depth == 0:
-            parts.append(cur)
-            cur = ""
-        else:
-            cur += ch
-    return parts + [cur]
-
-
-def _parse_grid(items):
-    grid = {}
-    for item in items:
-        if "=" not in item or item.split("=", 1)[0].count(".") != 1:
-            raise ConfigError(f"--grid {item!r}: expected section.key=v1,v2,...")
-        key, values = item.split("=", 1)
-        grid[key] = [_grid_value(v.strip()) for v in _split_values(values)]
-    return grid
-
-
-def _check_observables(observables) -> None:
-    """Each --observable must be a summary key (summary.KEYS) or the sem of one, checked
-    before any member runs."""
-    sems = {sem_key(k) for k in SUMMARY_KEYS}
-    for obs in observables:
-        if obs not in SUMMARY_KEYS and obs not in sems:
-            raise ConfigError(f"--observable = {obs!r} is not a summary key; allowed: "
-                              f"{', '.join(SUMMARY_KEYS)} (and their *_sem)")
-
-
-def _check_sweep_out(out: Path) -> None:
-    """--out must be writable before the members run (they may take hours). A missing
-    directory is created, as `evmd run --out` and `evmd prepare --out` do."""
-    if out.is_dir():
-        raise ConfigError(f"--out = {out} is a directory; allowed: a JSON file path")
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ConfigError(f"--out = {out}: cannot create {out.parent} ({exc.strerror}); "
-                          f"allowed: a file in a writable directory") from None
-    if not os.access(out.parent, os.W_OK) or (out.exists() and not os.access(out, os.W_OK)):
-        raise ConfigError(f"--out = {out} is not writable; allowed: a file in a writable "
-                          f"directory")
-
-
-def _cell(mean: float, sem: float) -> str:
-    if not math.isfinite(mean):  # no member has a number (None or absent: Z with walls)
-        return "-"
-    return f"{mean:.5g} +- {sem:.2g}" if math.isfinite(sem) else f"{mean:.5g}"
-
-
-@app.command("sweep")
-def sweep_cmd(config: Optional[Path] = typer.Argument(None, help="base TOML config"),
-              grid: list[str] = typer.Option([], "--grid", "-g",
-                                             help="section.key=v1,v2,... (repeatable)"),
-              members: int = typer.Option(4, help="ensemble members per grid point"),
-              root_seed: int = typer.Option(0, help="root seed of the ensemble"),
-              observable: list[str] = typer.Option(["temperature_mean"], "--observable",
-                                                   help="summary key to tabulate (repeatable)"),
-              workers: int = typer.Option(1, help="local worker processes"),
-              out: Optional[Path] = typer.Option(None, help="write all member summaries (JSON)")):
-    """Ensemble over a parameter grid; prints a markdown table of ensemble means +- sem."""
-    from concurrent.futures import ProcessPoolExecutor
-
-    from evmd.jobs.ensemble import grid_configs, sweep, table
-    try:
-        base = load_config(config).to_dict() if config is not None else Config().to_dict()
-        g = _parse_grid(grid)
-        if members < 1:
-            raise ConfigError(f"--members = {members} must be >= 1")
-        _check_observables(observable)
-        grid_configs(base, g)  # every grid point valid before --out is touched
-        if out is not None:
-            _check_sweep_out(out)
-        if workers > 1:
-            with ProcessPoolExecutor(workers) as ex:
-                recs = sweep(base, g, members, root_seed, map_fn=ex.map)
-        else:
-            recs = sweep(base, g, members, root_seed)
-    except USER_ERRORS as exc:
-        _fail(exc)
-    save_error = None
-    if out is not None:
-        try:
-            out.write_text(json.dumps(recs, indent=1))
-        except OSError as exc:  # reported after the table, which then still shows the results
-            save_error = f"--out = {out}: writing failed ({exc.strerror})"
-    keys = list(g)
-    for obs in observable:
-        rows = table(recs, keys, obs)
-        typer.echo("| " + " | ".join(keys + [obs, "members"]) + " |")
-        typer.echo("|" + "---|" * (len(keys) + 2))
-        for r in rows:
-            val = _cell(r[obs], r[obs + "_sem"])
-            typer.echo("| " + " | ".join([str(r[k]) for k in keys] + [val, str(r["members"])])
-                       + " |")
-        typer.echo("")
-    if save_error:
-        _fail(save_error)
+app.add_typer(campaign_app, name="campaign")
+app.command("sweep")(sweep_cmd)
 
 
 def main(argv=None):

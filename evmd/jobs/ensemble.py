@@ -1,30 +1,31 @@
-"""Ensembles and parameter sweeps: many independent runs, each a pure function of
-(config, seed), reduced to summaries with ensemble error bars.
+"""Ensembles over a parameter grid: a thin front of evmd.campaign (the one way to run an
+ensemble), returning the member summaries as a list.
 
     from evmd.jobs.ensemble import sweep, table
     recs = sweep(base, {"system.packing_fraction": [0.3, 0.6],
-                        "dynamics.restitution": [0.7, 0.9]}, members=8, root_seed=1)
+                        "dynamics.restitution": [0.7, 0.9]}, members=8, root_seed=1,
+                 out="camp/")                       # a campaign directory: rerun to continue
     print(table(recs, ["system.packing_fraction", "dynamics.restitution"], "temperature_mean"))
 
-``map_fn`` decides where members run: the builtin ``map`` (serial), a
-``concurrent.futures`` executor's ``map``, or a ``dask.distributed.Client``'s ``map``
-(``sweep(..., map_fn=client.map)``; sweep waits for the futures) -- ``run_member`` only takes
-plain dicts and ints and returns a plain dict, so it ships to any worker.
+``client``: any dask.distributed Client (default: an embedded LocalCluster, one
+single-threaded worker per core). ``run_member`` runs one member in memory (no files), with
+the seed a campaign member gets: for tests and notebooks.
 """
 
 from __future__ import annotations
 
-import itertools
+import tempfile
 from dataclasses import dataclass
-
-import numpy as np
 
 from evmd import __version__
 from evmd.analysis.statistics import ensemble_mean
 from evmd.analysis.summary import summarize
-from evmd.config import Config, ConfigError, as_config, check_run_plan
+from evmd.campaign.core import check_grid, grid_points, member_seed, point_config
+from evmd.config import Config, as_config, check_run_plan
 from evmd.operations.sampler import ObservableRecorder
 from evmd.simulation import Simulation
+
+__all__ = ["grid_configs", "member_seed", "run_member", "sweep", "table"]
 
 
 @dataclass
@@ -36,13 +37,9 @@ class _InMemoryRun:
     derived: dict
 
 
-def member_seed(root_seed: int, member: int) -> np.random.SeedSequence:
-    """The SeedSequence of ensemble member k: child k of SeedSequence(root_seed)."""
-    return np.random.SeedSequence(int(root_seed), spawn_key=(int(member),))
-
-
 def run_member(config: dict, root_seed: int, member: int) -> dict:
-    """Run one ensemble member in memory; return its summary plus provenance."""
+    """Run one ensemble member in memory (seed: member_seed(root_seed, member), as in a
+    campaign); return its summary plus provenance."""
     cfg = as_config(config)
     check_run_plan(cfg)
     sim = Simulation(cfg, seed=member_seed(root_seed, member))
@@ -55,45 +52,41 @@ def run_member(config: dict, root_seed: int, member: int) -> dict:
     return out
 
 
-def _set(d: dict, dotted: str, value):
-    sec, key = dotted.split(".")
-    d.setdefault(sec, {})[key] = value
-
-
 def grid_configs(base: dict, grid: dict) -> list[dict]:
-    """All combinations of the grid ("section.key": [values]) applied to base."""
-    keys = list(grid)
-    for k in keys:
-        if k.count(".") != 1:
-            raise ConfigError(f"grid key {k!r} is not allowed; allowed: section.key")
-    if "run.seed" in grid:  # members never read it: their seeds are children of root_seed
-        raise ConfigError(f"grid key run.seed = {grid['run.seed']!r} is not allowed (member k "
-                          f"runs with child k of SeedSequence(root_seed), run.seed is not "
-                          f"used); allowed: any other key; for other seeds vary root_seed "
-                          f"(evmd sweep --root-seed)")
-    out = []
-    for values in itertools.product(*(grid[k] for k in keys)):
-        cfg = Config.from_dict(base).to_dict()
-        for k, v in zip(keys, values):
-            _set(cfg, k, v)
-        point = Config.from_dict(cfg)  # validate every point up front
-        check_run_plan(point)
-        out.append(point.to_dict())
-    return out
+    """All combinations of the grid ("section.key": [values]) applied to base, each
+    validated (evmd.campaign.core.check_grid, point_config)."""
+    grid = check_grid(grid)
+    return [point_config(as_config(base).to_dict(), p).to_dict()
+            for p in (grid_points(grid) if grid else [{}])]
 
 
-def sweep(base: dict, grid: dict, members: int, root_seed: int = 0, map_fn=map) -> list[dict]:
-    """Run ``members`` members at every grid point; returns the member summaries.
-    Member k of every grid point uses the same child seed (common random numbers), so
-    ``run.seed`` cannot be a grid key (ConfigError): vary ``root_seed`` instead.
+def sweep(base, grid: dict, members: int, root_seed: int = 0, out=None, client=None,
+          workers: int | None = None) -> list[dict]:
+    """Run ``members`` members at every grid point as a campaign in ``out`` (default: a
+    temporary directory, removed afterwards) and return the member summaries (each with
+    ``config``, ``member``, ``root_seed``, ``id``), grid point by grid point. Member k of every
+    grid point uses the same child seed (common random numbers), so ``run.seed`` cannot be a
+    grid key (ConfigError): vary ``root_seed`` instead. Failed members raise ConfigError
+    naming them (their error.json stays in ``out``)."""
+    from evmd.campaign import Campaign, CampaignError
+    from evmd.campaign.core import member_dir
+    from evmd.campaign.results import member_summaries
 
-    ``map_fn(run_member, configs, root_seeds, members)`` may return the summaries or futures
-    of them (anything with ``.result()``: concurrent.futures, dask); futures are waited for
-    here, so with a Dask cluster ``sweep(base, grid, 8, map_fn=client.map)`` (``client =
-    dask.distributed.Client(...)``) returns the summaries, not futures."""
-    jobs = [(cfg, root_seed, k) for cfg in grid_configs(base, grid) for k in range(members)]
-    results = list(map_fn(run_member, *zip(*jobs)))
-    return [r.result() if callable(getattr(r, "result", None)) else r for r in results]
+    if out is None:
+        with tempfile.TemporaryDirectory(prefix="evmd-sweep-") as tmp:
+            return sweep(base, grid, members, root_seed, tmp + "/c", client, workers)
+    camp = Campaign(out, base, grid=grid, members=members, root_seed=root_seed)
+    report = camp.run(client=client, workers=workers, progress=False)
+    if report.failures:
+        f = report.failures[0]
+        raise CampaignError(f"{len(report.failures)} member(s) failed, first {f['point']} member "
+                            f"{f['member']}: {f['error']} (see "
+                            f"{member_dir(camp.dir, f['id'])}/error.json)")
+    recs = []
+    for m, s in member_summaries(camp):
+        recs.append({**s, "id": m.id, "root_seed": int(root_seed), "member": m.member,
+                     "evmd_version": __version__, "config": m.config})
+    return recs
 
 
 def _get(rec: dict, dotted: str):
