@@ -108,8 +108,16 @@ def prepare_cmd(config: Path = typer.Argument(..., help="TOML config of the runs
                                          help="output directory (gets prepared.h5)"),
                 seed: Optional[int] = typer.Option(None, help="root seed (default: run.seed)"),
                 overwrite: bool = typer.Option(False, help="replace an ensemble in --out"),
-                quiet: bool = typer.Option(False, "--quiet", "-q", help="no per-member lines")):
-    """Compress and equilibrate K start states into OUT/prepared.h5 ([packing] settings)."""
+                quiet: bool = typer.Option(False, "--quiet", "-q", help="no per-member lines"),
+                workers: Optional[int] = typer.Option(None, help="make members in parallel on "
+                                                                 "N local worker processes"),
+                scheduler: Optional[str] = typer.Option(None, help="... or on a running Dask "
+                                                                   "scheduler tcp://HOST:PORT")):
+    """Compress and equilibrate K start states into OUT/prepared.h5 ([packing] settings);
+    members are written one by one: a rerun continues an interrupted set."""
+    import contextlib
+
+    from evmd.campaign.engine import connect
     from evmd.jobs.prepare import PreparedExistsError, prepare
 
     def report(k, info):
@@ -120,8 +128,11 @@ def prepare_cmd(config: Path = typer.Argument(..., help="TOML config of the runs
                        f"equilibration {info['equilibration']['wall_seconds']:.1f} s", err=True)
 
     try:
-        path = prepare(load_config(config), out, members=members, root_seed=seed,
-                       overwrite=overwrite, progress=report)
+        cfg = load_config(config)
+        with (connect(workers, scheduler) if workers or scheduler
+              else contextlib.nullcontext()) as client:
+            path = prepare(cfg, out, members=members, root_seed=seed, overwrite=overwrite,
+                           progress=report, client=client)
     except USER_ERRORS + (PreparedExistsError,) as exc:
         _fail(exc)
     typer.echo(str(path))

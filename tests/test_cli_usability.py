@@ -1,13 +1,11 @@
 """Usability of the command line and the sweep API, as a new user meets it: grid values,
-sweep checks before any member runs, futures from map_fn, CONFIG with --example, the ETA on a
+sweep checks before any member runs, sweep as a campaign, CONFIG with --example, the ETA on a
 cold start, progress of a resumed run, brackets in --help."""
 
 import inspect
 import io
-import json
 import re
 import time
-from concurrent.futures import Future
 
 import pytest
 from typer.testing import CliRunner
@@ -46,9 +44,10 @@ def tiny_toml(tmp_path):
 
 @pytest.fixture
 def no_members(monkeypatch):
-    """run_member replaced by a recorder: tests of checks made before any member runs."""
+    """The member task replaced by a recorder: tests of checks made before any member runs."""
+    import evmd.campaign.core
     calls = []
-    monkeypatch.setattr(evmd.jobs.ensemble, "run_member", lambda *a: calls.append(a) or {})
+    monkeypatch.setattr(evmd.campaign.core, "run_member", lambda *a, **k: calls.append(a) or {})
     return calls
 
 
@@ -65,21 +64,31 @@ def test_grid_values_json_where_json_else_string():
                  "intruder.position": [[1, 2], "center"]}
 
 
-def test_sweep_over_string_values(tiny_toml):
-    res = invoke(["sweep", tiny_toml, "-g", "dynamics.collapse_guard=tc,none", "--members", 1])
+def test_sweep_over_string_values(tiny_toml, tmp_path):
+    """`evmd sweep` is a campaign (in --out) plus a table; a rerun reads the members."""
+    out = tmp_path / "camp"
+    args = ["sweep", tiny_toml, "-g", "dynamics.collapse_guard=tc,none", "--members", 1,
+            "--workers", 1, "--out", out, "-q"]
+    res = invoke(args)
     assert res.exit_code == 0, (res.stderr, res.exception)
     rows = [line.split(" | ")[0].lstrip("| ") for line in res.stdout.splitlines()[2:4]]
     assert sorted(rows) == ["none", "tc"]
+    assert (out / "campaign.toml").exists() and len(list((out / "members").iterdir())) == 2
+    again = invoke(args)
+    assert again.exit_code == 0 and again.stdout == res.stdout
+    assert "2 already done" in again.stderr
 
 
 # ----------------------------------------------------------------------------- 2 sweep checks
-def test_unknown_observable_before_any_member(tiny_toml, no_members):
-    assert_user_error(invoke(["sweep", tiny_toml, "--members", 1, "--observable", "temp_mean"]),
+def test_unknown_observable_before_any_member(tiny_toml, tmp_path, no_members):
+    assert_user_error(invoke(["sweep", tiny_toml, "--members", 1, "--observable", "temp_mean",
+                              "--out", tmp_path / "c"]),
                       "--observable = 'temp_mean'", "allowed:", "temperature_mean")
-    assert no_members == []
+    assert no_members == [] and not (tmp_path / "c").exists()
 
 
-def test_every_summary_key_is_an_allowed_observable(tiny_toml, monkeypatch):
+def test_every_summary_key_is_an_allowed_observable():
+    from evmd.campaign.cli import _check_observables
     cfg = {"system": {"n": 100, "packing_fraction": 0.3},
            "dynamics": {"restitution": 0.9, "friction": 1.0},
            "intruder": {"enabled": True, "force": 2.0},
@@ -88,62 +97,49 @@ def test_every_summary_key_is_an_allowed_observable(tiny_toml, monkeypatch):
     keys = [k for k, v in rec.items() if isinstance(v, (int, float)) and not isinstance(v, bool)
             and k not in ("root_seed", "member")]
     assert "mobility" in keys and "temperature_sem" in keys
-    monkeypatch.setattr(evmd.jobs.ensemble, "run_member", lambda *a: rec)
-    res = invoke(["sweep", tiny_toml, "--members", 1] + [x for k in keys
-                                                         for x in ("--observable", k)])
-    assert res.exit_code == 0, (res.stderr, res.exception)
-    assert res.stdout.count("| members |") == len(keys)
+    _check_observables(keys)  # no ConfigError
 
 
-def test_sweep_out_directory_is_made_before_the_members(tiny_toml, tmp_path, monkeypatch):
-    out = tmp_path / "new" / "dir" / "recs.json"
-    seen = []
-
-    def member(cfg, root_seed, k):
-        seen.append(out.parent.is_dir())
-        return {"temperature_mean": 1.0 + k, "config": cfg}
-
-    monkeypatch.setattr(evmd.jobs.ensemble, "run_member", member)
-    res = invoke(["sweep", tiny_toml, "--members", 2, "--out", out])
-    assert res.exit_code == 0, (res.stderr, res.exception)
-    assert seen == [True, True]
-    assert [r["temperature_mean"] for r in json.loads(out.read_text())] == [1.0, 2.0]
-    assert "| 1.5 +- 0.5 | 2 |" in res.stdout
-
-
-def test_sweep_out_not_writable_before_the_members(tiny_toml, tmp_path, no_members):
+def test_sweep_out_must_be_a_campaign_directory(tiny_toml, tmp_path, no_members):
     (tmp_path / "afile").write_text("")
-    assert_user_error(invoke(["sweep", tiny_toml, "--out", tmp_path / "afile" / "x.json"]),
-                      "--out = ", "afile", "allowed: a file in a writable directory")
-    assert_user_error(invoke(["sweep", tiny_toml, "--out", tmp_path]), "is a directory")
+    assert_user_error(invoke(["sweep", tiny_toml, "--out", tmp_path / "afile"]),
+                      "--out = ", "afile", "not a directory")
+    (tmp_path / "full").mkdir()
+    (tmp_path / "full" / "x").write_text("")
+    assert_user_error(invoke(["sweep", tiny_toml, "--out", tmp_path / "full"]),
+                      "holds no campaign")
     assert no_members == []
 
 
 # ----------------------------------------------------------------------------- 3 run.seed
-def test_run_seed_is_not_a_grid_key(tiny_toml, no_members):
-    assert_user_error(invoke(["sweep", tiny_toml, "-g", "run.seed=1,2"]), "run.seed",
-                      "[1, 2]", "--root-seed")
+def test_run_seed_is_not_a_grid_key(tiny_toml, tmp_path, no_members):
+    assert_user_error(invoke(["sweep", tiny_toml, "-g", "run.seed=1,2", "--out",
+                              tmp_path / "c"]), "run.seed", "[1, 2]", "--root-seed")
     with pytest.raises(ConfigError, match="root_seed"):
-        sweep(TINY, {"run.seed": [1, 2]}, members=1)
+        sweep(TINY, {"run.seed": [1, 2]}, members=1, out=tmp_path / "c")
+    assert no_members == [] and not (tmp_path / "c").exists()
+
+
+def test_unknown_grid_key_did_you_mean(tiny_toml, tmp_path, no_members):
+    assert_user_error(invoke(["sweep", tiny_toml, "-g", "dynamics.restitutoin=0.8",
+                              "--out", tmp_path / "c"]),
+                      "dynamics.restitutoin", "did you mean 'dynamics.restitution'")
     assert no_members == []
 
 
-# ----------------------------------------------------------------------------- 4 futures
-def test_sweep_gathers_futures():
-    """map_fn returning futures (as dask's client.map does): sweep returns the summaries."""
-    def future_map(fn, *iterables):
-        futures = []
-        for args in zip(*iterables):
-            f = Future()
-            f.set_result(fn(*args))
-            futures.append(f)
-        return futures
-
-    recs = sweep(TINY, {"dynamics.restitution": [0.8, 0.9]}, members=1, map_fn=future_map)
+# ----------------------------------------------------------------------------- 4 the API
+def test_sweep_returns_the_member_summaries(tmp_path):
+    """sweep() is a campaign: member summaries grid point by grid point; its members are
+    the in-memory run_member's runs (same seeds, same trajectories)."""
+    recs = sweep(TINY, {"dynamics.restitution": [0.8, 0.9]}, members=1, workers=1,
+                 out=tmp_path / "c")
     assert [type(r) for r in recs] == [dict, dict]
     assert [r["config"]["dynamics"]["restitution"] for r in recs] == [0.8, 0.9]
-    serial = sweep(TINY, {"dynamics.restitution": [0.8, 0.9]}, members=1)
-    assert [r["temperature_mean"] for r in recs] == [r["temperature_mean"] for r in serial]
+    mem = [evmd.jobs.ensemble.run_member({**TINY, "dynamics": {"restitution": e}}, 0, 0)
+           for e in (0.8, 0.9)]
+    for r, m in zip(recs, mem):
+        for key in ("temperature_mean", "collisions", "events", "min_gap"):
+            assert r[key] == m[key], key
 
 
 # ----------------------------------------------------------------------------- 5 --example

@@ -406,36 +406,52 @@ def test_start_state_compresses_beyond_lattice_limit():
     assert sim2.start_meta["start"] == "lattice"
 
 
-def test_prepare_write_is_atomic(tmp_path, monkeypatch):
-    """A failure while member 1 is made leaves neither prepared.h5 nor a temp file; an
-    existing ensemble survives a failed --overwrite."""
+def test_prepare_is_resumable_member_by_member(tmp_path, monkeypatch):
+    """Ctrl-C while member 1 is made keeps member 0 (written atomically, no temp file left);
+    the rerun makes only members 1 and 2, and the set equals, bitwise in its arrays, one made
+    without interruption. Another root seed in the directory is refused; an existing set
+    survives a failed --overwrite."""
     cfg = _small_cfg(packing={"equilibration": 0.0})
-    calls = {"n": 0}
+    calls = []
     real = prepare.prepare_state
 
     def failing(cfg, rng):
-        calls["n"] += 1
-        if calls["n"] == 2:
+        calls.append(1)
+        if len(calls) == 2:
             raise KeyboardInterrupt
         return real(cfg, rng)
 
     monkeypatch.setattr(prepare, "prepare_state", failing)
     with pytest.raises(KeyboardInterrupt):
-        prepare.prepare(cfg, tmp_path, members=3)
-    assert os.listdir(tmp_path) == []
+        prepare.prepare(cfg, tmp_path / "a", members=3, root_seed=4)
+    assert sorted(os.listdir(tmp_path / "a")) == [".evmd.lock", "prepared.h5"]
+    with h5py.File(tmp_path / "a" / "prepared.h5", "r") as h5:
+        assert list(h5["members"]) == ["0"] and h5.attrs["members"] == 1
+    calls[:] = [1]  # the next call fails: on the first member, so nothing is left
     with pytest.raises(KeyboardInterrupt):
-        calls["n"] = 0
         prepare.prepare(cfg, tmp_path / "new", members=3)
     assert not (tmp_path / "new").exists()
     monkeypatch.setattr(prepare, "prepare_state", real)
-    path = prepare.prepare(cfg, tmp_path, members=1)
+    made = []
+    monkeypatch.setattr(prepare, "prepare_state",
+                        lambda c, rng: made.append(1) or real(c, rng))
+    path = prepare.prepare(cfg, tmp_path / "a", members=3, root_seed=4)
+    assert len(made) == 2
+    monkeypatch.setattr(prepare, "prepare_state", real)
+    whole = prepare.prepare(cfg, tmp_path / "b", members=3, root_seed=4)
+    a, b = _arrays(path), _arrays(whole)
+    assert a.keys() == b.keys() and len(a) == 18
+    for key in a:
+        assert a[key].tobytes() == b[key].tobytes(), key
+    with pytest.raises(prepare.PreparedExistsError, match="root seed 4 there, 5 here"):
+        prepare.prepare(cfg, tmp_path / "a", members=3, root_seed=5)
     before = path.read_bytes()
-    calls["n"] = 0
     monkeypatch.setattr(prepare, "prepare_state", failing)
+    calls.clear()
     with pytest.raises(KeyboardInterrupt):
-        prepare.prepare(cfg, tmp_path, members=3, overwrite=True)
+        prepare.prepare(cfg, tmp_path / "a", members=3, root_seed=5, overwrite=True)
     assert path.read_bytes() == before
-    assert os.listdir(tmp_path) == ["prepared.h5"]
+    assert sorted(os.listdir(tmp_path / "a")) == [".evmd.lock", "prepared.h5"]
 
 
 # ----------------------------------------------------------------------------- bad input
@@ -500,9 +516,12 @@ def test_cli_prepare(tmp_path):
     assert res.exit_code == 0, res.output
     with h5py.File(out / "prepared.h5", "r") as h5:
         assert h5.attrs["members"] == 2 and h5.attrs["root_seed"] == 9
+    res = runner.invoke(app, ["prepare", str(toml), "--members", "1", "--out", str(out),
+                              "--seed", "9"])
+    assert res.exit_code == 0, res.output  # the set holds member 0 already: nothing to do
     res = runner.invoke(app, ["prepare", str(toml), "--members", "1", "--out", str(out)])
     assert res.exit_code == 2
-    assert "already holds an ensemble" in res.output and "Traceback" not in res.output
+    assert "already holds an ensemble of another" in res.output and "Traceback" not in res.output
     toml.write_text('[system]\nn = 300\npacking_fraction = 0.89\n[packing]\ngrowth_rate = 0.05\n')
     res = runner.invoke(app, ["prepare", str(toml), "--out", str(tmp_path / "jam")])
     assert res.exit_code == 2 and "cannot be reached" in res.output
