@@ -316,6 +316,29 @@ def test_prepared_set_member_k_starts_from_state_k(tmp_path, client):
     assert not (tmp_path / "c2").exists() and not (tmp_path / "c3").exists()
 
 
+def test_prepare_on_the_engine_equals_serial_and_feeds_a_campaign(tmp_path, client):
+    """`prepare(..., client=)` makes the members on the workers, written as they complete:
+    the same arrays as the serial prepare; a campaign takes the set (through [system]
+    initial) and member k starts from state k."""
+    from evmd.jobs import prepare
+    cfg = {"system": {"n": 60, "packing_fraction": 0.75}, "packing": {"equilibration": 0.1},
+           "run": {"duration": 0.5, "sample_interval": 0.1}}
+    par = prepare.prepare(cfg, tmp_path / "par", members=2, root_seed=3, client=client)
+    ser = prepare.prepare(cfg, tmp_path / "ser", members=2, root_seed=3)
+    with h5py.File(par, "r") as a, h5py.File(ser, "r") as b:
+        for k in ("0", "1"):
+            for name in ("positions", "velocities"):
+                assert a["members"][k][name][()].tobytes() == b["members"][k][name][()].tobytes()
+    camp = Campaign(tmp_path / "c", {**cfg, "system": {**cfg["system"], "initial": str(par)}},
+                    members=2)
+    assert camp.spec.prepared == str(par)
+    assert camp.run(client=client, progress=False).ok
+    for m in camp.members:
+        d = member_dir(camp.dir, m.id)
+        assert str(run_attrs(d)["start_method"]).endswith(f"prepared.h5#{m.member}")
+        assert evmd.RunData(d).config.system.member == m.member
+
+
 # ----------------------------------------------------------------------------- bad input
 @pytest.mark.parametrize("grid,match", [
     ({"dynamics.restitutoin": [0.8]}, "did you mean 'dynamics.restitution'"),

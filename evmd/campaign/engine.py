@@ -226,6 +226,22 @@ def execute(client, campaign, ids, first_config=None, progress=None, retries: in
     results = {}
     later = []  # (due time, id, attempt) of busy members
     attempts = {}
+    try:
+        _collect(client, campaign, queue, futures, results, later, attempts, ids, submit,
+                 progress, busy_retry, on_result)
+    except BaseException:  # Ctrl-C, a lost scheduler: stop what is queued (running members
+        with contextlib.suppress(Exception):  # of a cluster made elsewhere finish on it)
+            client.cancel(list(futures))
+        raise
+    finally:
+        for f in warm_futures:
+            f.release()
+    return results
+
+
+def _collect(client, campaign, queue, futures, results, later, attempts, ids, submit,
+             progress, busy_retry, on_result):
+    """The driver loop of execute: results as they complete, busy members again later."""
     last = 0.0
     while len(results) < len(ids):
         now = _time.monotonic()
@@ -251,9 +267,6 @@ def execute(client, campaign, ids, first_config=None, progress=None, retries: in
             progress(results, running_members(client), len(later))
         if not batch:
             _time.sleep(0.1)
-    for f in warm_futures:
-        f.release()
-    return results
 
 
 def _result(future, campaign, mid) -> dict:
