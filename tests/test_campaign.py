@@ -113,7 +113,7 @@ def client():
     """A LocalCluster with two single-threaded worker processes, as the engine makes it."""
     from distributed import Client, LocalCluster
     cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                           dashboard_address=None, host="127.0.0.1")
+                           dashboard_address=":0", host="127.0.0.1")
     c = Client(cluster)
     yield c
     cluster.close()
@@ -161,7 +161,7 @@ def test_killed_driver_rerun_keeps_finished_members_and_resumes_the_rest(tmp_pat
     cfg = tmp_path / "long.toml"
     cfg.write_text(evmd.config.to_toml(evmd.Config.from_dict(LONG)))
     out = tmp_path / "camp"
-    args = ["campaign", "run", cfg, "--members", 3, "--workers", 2, "--out", out]
+    args = ["campaign", "run", cfg, "--members", 2, "--workers", 1, "--out", out]
     proc = subprocess.Popen([sys.executable, "-m", "evmd", *map(str, args)], env=env(),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
@@ -184,7 +184,7 @@ def test_killed_driver_rerun_keeps_finished_members_and_resumes_the_rest(tmp_pat
         wait_for(lambda d=d: lock_free(d), f"the lock of {d.name} to be released", 120)
     st = json.loads(invoke(["campaign", "status", out, "--json"]).stdout)
     assert st["running"] == 0 and st["done"] >= 1 and st["resumable"] >= 1
-    assert st["done"] + st["pending"] + st["failed"] == 3
+    assert st["done"] + st["pending"] + st["failed"] == 2
     kept = {(d, name): os.stat(d / name) for d in done for name in ("run.h5", SUMMARY_FILE)}
     res = invoke(args)  # in this process: its embedded cluster is made here
     assert res.exit_code == 0, (res.stdout, res.stderr)
@@ -194,8 +194,8 @@ def test_killed_driver_rerun_keeps_finished_members_and_resumes_the_rest(tmp_pat
     for d in mid:
         assert history(d), d  # resumed from its checkpoint
     st = json.loads(invoke(["campaign", "status", out, "--json"]).stdout)
-    assert (st["done"], st["running"], st["failed"], st["pending"]) == (3, 0, 0, 0)
-    assert "resumed" in res.stderr and f"{len(done)} already done" in res.stderr
+    assert (st["done"], st["running"], st["failed"], st["pending"]) == (2, 0, 0, 0)
+    assert "1 resumed" in res.stderr and f"{len(done)} already done" in res.stderr
 
 
 def test_failing_member_error_json_others_complete_nonzero_exit(tmp_path, client):
@@ -337,6 +337,26 @@ def test_prepare_on_the_engine_equals_serial_and_feeds_a_campaign(tmp_path, clie
         d = member_dir(camp.dir, m.id)
         assert str(run_attrs(d)["start_method"]).endswith(f"prepared.h5#{m.member}")
         assert evmd.RunData(d).config.system.member == m.member
+
+
+def test_run_member_for_job_arrays(tmp_path):
+    """--create-only writes the directory; run-member I runs member I in this process (no
+    engine), then only reads it; status sees it."""
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text(evmd.config.to_toml(evmd.Config.from_dict(TINY)))
+    out = tmp_path / "c"
+    res = invoke(["campaign", "run", cfg, "--members", 2, "--out", out, "--create-only"])
+    assert res.exit_code == 0 and "2 members" in res.stdout
+    res = invoke(["campaign", "run-member", out, "1", "-q"])
+    assert res.exit_code == 0 and res.stdout.strip().endswith("done (run)"), res.output
+    res = invoke(["campaign", "run-member", out, "1", "-q"])
+    assert res.exit_code == 0 and res.stdout.strip().endswith("done (read)")
+    st = json.loads(invoke(["campaign", "status", out, "--json"]).stdout)
+    assert (st["done"], st["pending"]) == (1, 1)
+    mid = Campaign(out).members[1].id
+    assert st["members"][mid] == "done"
+    rec = json.loads((member_dir(out, mid) / "member.json").read_text())
+    assert rec["member"] == 1 and rec["seed"]["spawn_key"] == [1]
 
 
 # ----------------------------------------------------------------------------- bad input

@@ -99,6 +99,12 @@ class Campaign:
         self.members = core.members_of(self.spec)
         self._by_id = {m.id: m for m in self.members}
 
+    @classmethod
+    def open(cls, out) -> "Campaign":
+        """An existing campaign (CampaignError if ``out`` holds none)."""
+        core.read_spec(out)
+        return cls(out)
+
     # ------------------------------------------------------------------ making
     def _make_spec(self, config, grid, members, root_seed, prepared) -> Spec:
         if isinstance(members, bool) or not isinstance(members, int) or members < 1:

@@ -203,7 +203,7 @@ def status_cmd(campaign: Path = typer.Argument(..., help="campaign directory"),
     """Counts of done, running, failed and pending members, read from the files only."""
     from evmd.campaign.campaign import Campaign
     try:
-        st = Campaign(campaign).status()
+        st = Campaign.open(campaign).status()
     except _errors() as exc:
         _fail(exc)
     if as_json:
@@ -241,7 +241,7 @@ def collect_cmd(campaign: Path = typer.Argument(..., help="campaign directory"),
     from evmd.campaign.results import plot as plot_fn
     try:
         _check_observables(observable)
-        camp = Campaign(campaign)
+        camp = Campaign.open(campaign)
         rows = camp.collect(out=out)
         png = None
         if plot is not None:
@@ -274,7 +274,7 @@ def run_member_cmd(campaign: Path = typer.Argument(..., help="campaign directory
     checkpoint -> resume, else run. Exit 0 done, 1 failed, 75 busy elsewhere."""
     from evmd.campaign.campaign import Campaign
     try:
-        res = Campaign(campaign).run_member(member, quiet=quiet)
+        res = Campaign.open(campaign).run_member(member, quiet=quiet)
     except _errors() as exc:
         _fail(exc)
     except KeyboardInterrupt:

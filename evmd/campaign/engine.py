@@ -171,7 +171,7 @@ def connect(workers: int | None = None, scheduler: str | None = None,
         saved_env = os.environ.get(LOG_ENV)
         os.environ[LOG_ENV] = os.environ.get(LOG_ENV, "error")
         owned = LocalCluster(host="127.0.0.1", n_workers=n, threads_per_worker=1, processes=True,
-                             dashboard_address=None, silence_logs=logging.ERROR)
+                             dashboard_address=":0", silence_logs=logging.ERROR)
         client = Client(owned)
         client.register_plugin(_worker_plugin())
     try:
