@@ -33,7 +33,6 @@ import numpy as np
 
 from evmd.config import Config
 from evmd.kernels import layout as L
-from evmd.model import theory
 from evmd.model.setup import Derived, build_loop
 
 
