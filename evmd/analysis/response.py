@@ -1,0 +1,250 @@
+"""Force-velocity relation v(F) of the intruder (paper Sec. 4.2, Figs. 3-6): the mobility of
+the linear regime, the power law of the strong-force regime, the crossover, the scaling.
+
+Inputs are arrays over forces at one state point: F [m_s R_s/time^2], the ensemble-mean
+intruder velocity v [R_s/time] and its standard error (from independent members). Fits are
+weighted least squares with these standard errors (evmd.analysis.fits): the parameter errors
+are the ones the error bars imply, and chi^2 with its p-value tests the model.
+
+* linear regime (Eq. 12, v = mu F): ``linear_mobility`` fits v = mu F (through the origin) to
+  the forces F <= f_max; mobility mu [time/m_s] with its sem; linearity test: the chi^2
+  p-value of that fit, and the curvature c of v = mu F + c F^2 with its z-score (|z| < 3: no
+  detectable curvature). ``linear_regime`` takes the largest set of smallest forces for which
+  the proportional fit passes (p >= p_min = 0.01 and no curvature).
+* strong-force regime (v ~ F^beta): ``power_law`` fits log v = log A + beta log F with
+  sigma_log v = sem/v (first order; keep sem/v small) to the forces F >= f_min;
+  ``strong_force_regime`` takes the largest set of largest forces for which the fit keeps
+  p >= p_min.
+* crossover F_x where mu F_x = A F_x^beta, F_x = (A/mu)^(1/(1 - beta)), error propagated
+  from the two (independent: disjoint points) fits; v_x = mu F_x, to be compared with the
+  thermal velocity v_th = sqrt(2 T / m_0) (paper: ~0.7 at T = 1).
+* the paper's scaling (Fig. 5): v / v_dr against F / (v_dr^2 eta^(1/2)), v_dr = p_dr/m_eff.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from evmd.analysis.fits import weighted_least_squares
+from evmd.analysis.statistics import Estimate
+
+P_MIN = 0.01
+Z_CURVATURE = 3.0
+
+
+def _arrays(force, v, v_sem):
+    f = np.asarray(force, dtype=float)
+    v = np.asarray(v, dtype=float)
+    s = np.asarray(v_sem, dtype=float)
+    if not (f.shape == v.shape == s.shape) or f.ndim != 1:
+        raise ValueError(f"force, v and v_sem must be 1-D of one length, got shapes "
+                         f"{f.shape}, {v.shape}, {s.shape}")
+    ok = np.isfinite(f) & np.isfinite(v) & np.isfinite(s) & (s > 0)
+    order = np.argsort(f[ok])
+    return f[ok][order], v[ok][order], s[ok][order]
+
+
+@dataclass
+class LinearFit:
+    mobility: Estimate
+    """mu of v = mu F [time/m_s]"""
+    chi2: float
+    dof: int
+    p_value: float
+    """of the proportional fit: small means v(F) is not linear over these forces"""
+    curvature: Estimate
+    """c of v = mu F + c F^2 [R_s time^3/m_s^2] (nan with fewer than 3 forces)"""
+    curvature_z: float
+    linear: bool
+    """p_value >= p_min and |curvature_z| < 3"""
+    f_max: float
+    """largest force used [m_s R_s/time^2]"""
+    n: int
+
+
+def linear_mobility(force, v, v_sem, f_max: float | None = None,
+                    p_min: float = P_MIN) -> LinearFit:
+    """Mobility of v = mu F over the forces <= ``f_max`` (all if None) with the linearity test
+    (module doc)."""
+    f, y, s = _arrays(force, v, v_sem)
+    if f_max is not None:
+        keep = f <= f_max * (1 + 1e-12)
+        f, y, s = f[keep], y[keep], s[keep]
+    if len(f) < 1:
+        raise ValueError(f"no force <= f_max = {f_max!r} with a finite velocity and sem")
+    fit = weighted_least_squares(f[:, None], y, s)
+    if len(f) >= 3:
+        q = weighted_least_squares(np.c_[f, f * f], y, s)
+        curv = q.estimate(1)
+        cz = curv.mean / curv.sem if curv.sem > 0 else float("nan")
+    else:
+        curv, cz = Estimate(float("nan"), float("nan"), len(f)), float("nan")
+    p = fit.p_value
+    linear = bool((not np.isfinite(p) or p >= p_min) and (not np.isfinite(cz) or abs(cz) < Z_CURVATURE))
+    return LinearFit(fit.estimate(0), fit.chi2, fit.dof, p, curv, float(cz), linear,
+                     float(f[-1]), len(f))
+
+
+def linear_regime(force, v, v_sem, p_min: float = P_MIN, min_points: int = 2) -> LinearFit:
+    """The proportional fit over the largest set of smallest forces that is linear (p >= p_min
+    and no significant curvature); at least ``min_points`` forces (if no set passes, the fit
+    over those, with ``linear`` False)."""
+    f, y, s = _arrays(force, v, v_sem)
+    if len(f) < min_points:
+        raise ValueError(f"{len(f)} forces with a finite velocity and sem; need {min_points}")
+    best = linear_mobility(f[:min_points], y[:min_points], s[:min_points], p_min=p_min)
+    for k in range(min_points + 1, len(f) + 1):  # the largest passing set, not the first
+        fit = linear_mobility(f[:k], y[:k], s[:k], p_min=p_min)  # failure: one outlier would
+        if fit.linear:                                          # stop a greedy search early
+            best = fit
+    return best
+
+
+@dataclass
+class PowerLawFit:
+    beta: Estimate
+    """exponent of v = A F^beta"""
+    log_prefactor: Estimate
+    """log A (natural log; A in R_s/time at F = 1)"""
+    cov: np.ndarray
+    """(2, 2) covariance of (log A, beta)"""
+    chi2: float
+    dof: int
+    p_value: float
+    f_min: float
+    f_max: float
+    n: int
+
+    @property
+    def prefactor(self) -> float:
+        return math.exp(self.log_prefactor.mean)
+
+    def __call__(self, force):
+        return np.exp(self.log_prefactor.mean) * np.asarray(force, dtype=float) ** self.beta.mean
+
+
+def power_law(force, v, v_sem, f_min: float | None = None,
+              f_max: float | None = None) -> PowerLawFit:
+    """Weighted fit of log v = log A + beta log F over f_min <= F <= f_max, with the error of
+    log v taken as sem/v (module doc). Needs at least 2 forces with v > 0."""
+    f, y, s = _arrays(force, v, v_sem)
+    keep = y > 0
+    if f_min is not None:
+        keep &= f >= f_min * (1 - 1e-12)
+    if f_max is not None:
+        keep &= f <= f_max * (1 + 1e-12)
+    f, y, s = f[keep], y[keep], s[keep]
+    if len(f) < 2 or np.any(f <= 0):
+        raise ValueError(f"a power law needs at least 2 forces > 0 with v > 0 in the range, "
+                         f"got {len(f)}")
+    fit = weighted_least_squares(np.c_[np.ones(len(f)), np.log(f)], np.log(y), s / y)
+    return PowerLawFit(fit.estimate(1), fit.estimate(0), fit.cov, fit.chi2, fit.dof,
+                       fit.p_value, float(f[0]), float(f[-1]), len(f))
+
+
+def strong_force_regime(force, v, v_sem, p_min: float = P_MIN,
+                        min_points: int = 3) -> PowerLawFit:
+    """The power-law fit over the largest set of largest forces that the power law describes
+    (p >= p_min); at least ``min_points`` forces (if no larger set passes, the fit over
+    those)."""
+    f, y, s = _arrays(force, v, v_sem)
+    pos = y > 0
+    f, y, s = f[pos], y[pos], s[pos]
+    if len(f) < min_points:
+        raise ValueError(f"{len(f)} forces with v > 0; need {min_points}")
+    best = power_law(f[-min_points:], y[-min_points:], s[-min_points:])
+    for k in range(min_points + 1, len(f) + 1):  # the largest passing set, not the first failure
+        fit = power_law(f[-k:], y[-k:], s[-k:])
+        if not (np.isfinite(fit.p_value) and fit.p_value < p_min):
+            best = fit
+    return best
+
+
+@dataclass
+class Crossover:
+    force: Estimate
+    """F_x where mu F = A F^beta [m_s R_s/time^2]"""
+    velocity: Estimate
+    """v_x = mu F_x [R_s/time]"""
+
+
+def crossover(linear: LinearFit, power: PowerLawFit) -> Crossover:
+    """Where the linear law meets the power law (module doc); first-order error propagation
+    with the covariance of (log A, beta) and the independent error of mu."""
+    mu, b = linear.mobility.mean, power.beta.mean
+    if not (mu > 0 and b != 1):
+        nan = Estimate(float("nan"), float("nan"), 0)
+        return Crossover(nan, nan)
+    la = power.log_prefactor.mean
+    lfx = (la - math.log(mu)) / (1.0 - b)
+    # d lfx / d(la, b, log mu)
+    g = np.array([1.0 / (1.0 - b), lfx / (1.0 - b)])
+    var = float(g @ power.cov @ g) + (linear.mobility.sem / mu / (1.0 - b)) ** 2
+    fx = math.exp(lfx)
+    s_lfx = math.sqrt(var)
+    # v_x = mu F_x: log v_x = log mu + lfx, with d/d log mu = 1 - 1/(1-b)
+    g_mu = 1.0 - 1.0 / (1.0 - b)
+    var_v = float(g @ power.cov @ g) + (linear.mobility.sem / mu * g_mu) ** 2
+    return Crossover(Estimate(fx, fx * s_lfx, 0),
+                     Estimate(mu * fx, mu * fx * math.sqrt(var_v), 0))
+
+
+def thermal_velocity(temperature: float, intruder_mass: float) -> float:
+    """v_th = sqrt(2 T / m_0) [R_s/time] (paper Sec. 4.2.3)."""
+    return math.sqrt(2.0 * temperature / intruder_mass)
+
+
+def paper_scaling(force, v, v_sem, p_dr: float, m_eff: float, eta: float):
+    """(x, y, y_sem) of Fig. 5: x = F / (v_dr^2 eta^(1/2)), y = v / v_dr, v_dr = p_dr / m_eff
+    [R_s/time] (p_dr of Eq. 7 [m_s R_s/time], m_eff = m_s m_b/(m_s + m_b) [m_s])."""
+    if not (p_dr > 0 and m_eff > 0 and 0 < eta < 1):
+        raise ValueError(f"need p_dr > 0, m_eff > 0, 0 < eta < 1; got {p_dr!r}, {m_eff!r}, "
+                         f"{eta!r}")
+    vdr = p_dr / m_eff
+    f = np.asarray(force, dtype=float)
+    return f / (vdr**2 * math.sqrt(eta)), np.asarray(v, float) / vdr, np.asarray(v_sem, float) / vdr
+
+
+@dataclass
+class ResponseResults:
+    force: np.ndarray
+    velocity: np.ndarray
+    velocity_sem: np.ndarray
+    linear: LinearFit | None
+    power: PowerLawFit | None
+    crossover: Crossover | None
+
+
+class ForceVelocity:
+    """The whole v(F) analysis of one state point.
+
+        r = ForceVelocity().compute(F, v, v_sem).results
+        r.linear.mobility, r.linear.linear, r.power.beta, r.crossover.force
+
+    A regime is None if the points do not allow its fit (too few forces)."""
+
+    def __init__(self, p_min: float = P_MIN, min_linear: int = 2, min_power: int = 3):
+        self.p_min, self.min_linear, self.min_power = float(p_min), int(min_linear), int(min_power)
+        self.results: ResponseResults | None = None
+
+    def compute(self, force, v, v_sem) -> "ForceVelocity":
+        f, y, s = _arrays(force, v, v_sem)
+        try:
+            lin = linear_regime(f, y, s, self.p_min, self.min_linear)
+        except ValueError:
+            lin = None
+        try:
+            pw = strong_force_regime(f, y, s, self.p_min, self.min_power)
+            if lin is not None and pw.f_min <= lin.f_max:
+                # the two regimes share no forces: the power law starts above the linear one
+                above = f > lin.f_max
+                pw = power_law(f[above], y[above], s[above]) if above.sum() >= self.min_power \
+                    else None
+        except ValueError:
+            pw = None
+        cx = crossover(lin, pw) if (lin is not None and pw is not None) else None
+        self.results = ResponseResults(f, y, s, lin, pw, cx)
+        return self
