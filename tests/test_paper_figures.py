@@ -199,10 +199,12 @@ def test_fig2_quick(quick_front_run, tmp_path):
     # the fluid right of the pushed intruder is denser than at the start, and than 0.8
     assert comp.after_mean.mean > comp.initial and comp.after_mean.mean > 0.8
     prof = _read(out.csv[0])
-    frames = read_frames(quick_front_run, [2.6])
-    f = frames[0]
+    t0 = float(prof[0]["time"])  # profiles drawn in the fit window
+    lo, hi = out.data["window"]
+    assert lo - 0.05 <= t0 <= hi + 0.05
+    f = read_frames(quick_front_run, [t0])[0]
     fluid = f.species != 2
-    tot = sum(float(r["P_x"]) for r in prof if abs(float(r["time"]) - 2.6) < 1e-9)
+    tot = sum(float(r["P_x"]) for r in prof if abs(float(r["time"]) - t0) < 1e-9)
     assert tot == pytest.approx(float(np.sum(f.masses[fluid] * f.velocities[fluid, 0])),
                                 rel=1e-9, abs=1e-9)
     speeds = _read(out.csv[2])

@@ -78,7 +78,7 @@ def _front_base(n: int, equilibration: float, duration: float) -> dict:
                      "position": "left"},
         "packing": {"equilibration": equilibration, "equilibration_dynamics": "run"},
         "run": {"equilibration": 0.0, "duration": duration, "sample_interval": 0.1, "seed": 1},
-        "output": {"trajectory_interval": 0.1},
+        "output": {"trajectory_interval": 0.05},
     }
 
 
@@ -92,7 +92,9 @@ FRONT_ASSUMPTIONS = (
     "before the force is switched on the compressed state is equilibrated with the force off "
     "under the T = 0.1 driving (packing.equilibration; the paper does not say how long)",
     "times are counted from the force switch-on; the snapshots at t = 2.6, 6.3, 8.5 are "
-    "trajectory frames (trajectory_interval 0.1)",
+    "trajectory frames (trajectory_interval 0.05, as crosscheck's front)",
+    "Fig. 2's three profile times are not given: the figure shows the start, middle and "
+    "end of the fit window (the front inside the box)",
     "P_x is the momentum of the fluid disks (intruder left out) in 50 x bins, z-integrated",
     "the paper's width Delta and centre are undefined: every definition of "
     "evmd.analysis.front is reported",

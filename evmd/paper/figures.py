@@ -128,11 +128,13 @@ def front_of_run(run_dir, bins: int = 50, force: float | None = None):
     return prof, fa, comp, f
 
 
-def fig2(run_dirs, out_dir, times=FRONT_TIMES, bins: int = 50,
+def fig2(run_dirs, out_dir, times=None, bins: int = 50,
          stem: str = "fig2") -> FigureOutput:
     """Momentum front (paper Fig. 2) of one run directory or several (replicas and/or
-    forces): P_x(x) profiles of the first run at ``times``, centre and width against t under
-    every definition, and with more than one force the speeds against F."""
+    forces): P_x(x) profiles of the first run at ``times`` [time] (default: the start,
+    middle and end of the fit window, where the front is inside the box; the paper does not
+    give its times), centre and width against t under every definition, and with more than
+    one force the speeds against F."""
     if isinstance(run_dirs, (str, Path)):
         run_dirs = [run_dirs]
     out = _out(out_dir)
@@ -149,6 +151,8 @@ def fig2(run_dirs, out_dir, times=FRONT_TIMES, bins: int = 50,
         ax_p, ax_c, ax_w = fig.subplots(3, 1)
         ax_v = None
     dx = prof0.centres[1] - prof0.centres[0]
+    if times is None:
+        times = np.linspace(fa0.window[0], fa0.window[1], 3)
     rows_p = []
     for t in times:
         k = int(np.argmin(np.abs(prof0.time - t)))
@@ -175,9 +179,11 @@ def fig2(run_dirs, out_dir, times=FRONT_TIMES, bins: int = 50,
                 ax.plot(t, v.mean * t + b, ls="--", lw=1.2, color=line.get_color())
         rows_f += [(fa0.time[k], name, ser["centre"][k], ser["width"][k], ser["leading"][k])
                    for k in range(len(fa0.time))]
-    for ax, lab in ((ax_c, "front centre [R_s]"), (ax_w, "front width [R_s]")):
+    for ax, lab, top in ((ax_c, "front centre [R_s]", prof0.lx),
+                         (ax_w, "front width [R_s]", 0.5 * prof0.lx)):
         ax.axvspan(lo, hi, color="0.9", zorder=0)
-        ax.set(xlabel="t [time]", ylabel=lab)
+        ax.set(xlabel="t [time]", ylabel=lab, ylim=(0, top))  # after the reflection the
+        # definitions lose the front (moments of a profile summing to ~0 run off)
     ax_c.legend(fontsize=7)
     ax_c.set_title(f"fits in the window {lo:.2f}-{hi:.2f} (grey)")
     speeds = {}
