@@ -180,12 +180,14 @@ def quick_front_run(tmp_path_factory):
 
 
 def test_fig1_quick(quick_front_run, tmp_path):
-    out = FG.fig1(quick_front_run, tmp_path)
+    want = experiment("fig1", "quick").extra["times"]
+    assert want == (0.75, 1.8, 2.4)  # the paper's 2.6, 6.3, 8.5 scaled to the quick box
+    out = FG.fig1(quick_front_run, tmp_path, times=want)
     rows = _read(out.csv[0])
     times = sorted({float(r["time"]) for r in rows})
-    assert times == pytest.approx([2.6, 6.3, 8.5])
-    frames = read_frames(quick_front_run, [6.3])
-    sel = [r for r in rows if abs(float(r["time"]) - 6.3) < 1e-9]
+    assert times == pytest.approx(list(want))
+    frames = read_frames(quick_front_run, [1.8])
+    sel = [r for r in rows if abs(float(r["time"]) - 1.8) < 1e-9]
     assert len(sel) == frames[0].positions.shape[0]
     assert [float(r["vx"]) for r in sel] == pytest.approx(list(frames[0].velocities[:, 0]))
 
@@ -209,3 +211,37 @@ def test_fig2_quick(quick_front_run, tmp_path):
                                 rel=1e-9, abs=1e-9)
     speeds = _read(out.csv[2])
     assert {r["definition"] for r in speeds} == set(sp)
+
+
+def test_records_from_member_runs(tmp_path):
+    """fig3's quick config, two forces x two members run serially: the records carry the
+    grid keys, the member count, the stationarity-checked velocity (the mean of the members'
+    IntruderAnalysis velocities) and the fraction that passed; fig3 draws them."""
+    from evmd.analysis.intruder import IntruderAnalysis
+
+    exp = experiment("fig3", "quick")
+    members, v = [], {}
+    for f in (1.0, 100.0):
+        point = {"system.packing_fraction": 0.3, "intruder.force": f}
+        for m in range(2):
+            cfg = exp.config(point, m)
+            cfg["run"].update(duration=3.0, equilibration=1.0)
+            d = tmp_path / f"F{f:g}_m{m}"
+            evmd.run(cfg, d)
+            members.append((point, d))
+            v.setdefault(f, []).append(IntruderAnalysis().compute(d).results.velocity.mean)
+    recs = REC.from_members(members)
+    assert len(recs) == 2
+    for r in recs:
+        f = r["intruder.force"]
+        assert r["members"] == 2 and r["system.packing_fraction"] == 0.3
+        mean, sem = REC.value(r, REC.VELOCITY)
+        assert mean == pytest.approx(np.mean(v[f])) and sem == pytest.approx(
+            np.std(v[f], ddof=1) / np.sqrt(2))
+        assert 0.0 <= r["stationary_fraction"] <= 1.0
+        assert REC.value(r, "kick_amplitude")[0] > 0
+    # F = 100 pulls the intruder faster than F = 1 (free terminal velocity F/4)
+    assert REC.value(REC.select(recs, intruder__force=100.0)[0], REC.VELOCITY)[0] > 5 * max(
+        abs(REC.value(REC.select(recs, intruder__force=1.0)[0], REC.VELOCITY)[0]), 0.1)
+    out = FG.fig3(recs, tmp_path / "fig", restitution=None)
+    assert len(_read(out.csv[0])) == 2

@@ -163,19 +163,23 @@ def stationary_start(time, values, cumulative: bool = False, z_max: float = Z_MA
                      step: float = 0.1, max_fraction: float = 0.5, **kw) -> tuple[float, Stationarity]:
     """(t_start [time], its Stationarity): the first start among t0 + j step (t_end - t0),
     j = 0, 1, ..., up to ``max_fraction`` of the window, from which the rest of the window
-    passes ``stationarity``. If none passes, the last candidate with ``stationary`` False
-    (the caller decides: run longer)."""
+    passes ``stationarity`` (starts that leave too few samples for the test are not tried).
+    If none passes, the last candidate tried, with ``stationary`` False (the caller decides:
+    run longer)."""
     t = np.asarray(time, dtype=float)
     y = np.asarray(values, dtype=float)
     t0, t1 = t[0], t[-1]
-    res = None
+    res, t_res = None, t0
+    need = 4 * kw.get("blocks", 8) + (1 if cumulative else 0)
     for j in range(int(round(max_fraction / step)) + 1):
         ts = t0 + j * step * (t1 - t0)
         sel = t >= ts - 1e-9
-        res = stationarity(t[sel], y[sel], cumulative, z_max, **kw)
+        if res is not None and sel.sum() < need:
+            break  # later starts leave too few samples for the test
+        res, t_res = stationarity(t[sel], y[sel], cumulative, z_max, **kw), ts
         if res.stationary:
             return float(ts), res
-    return float(ts), res
+    return float(t_res), res
 
 
 @dataclass

@@ -67,6 +67,17 @@ FRONT_TIMES = (2.6, 6.3, 8.5)
 """[time] the snapshots of Fig. 1, counted from the force switch-on"""
 
 
+def front_times(n: int) -> tuple:
+    """The Fig. 1 snapshot times for a box of n disks (same shape and eta as the paper's
+    N = 5000): the paper's times scaled with the box length, Lx ~ sqrt(n), and rounded to
+    the trajectory interval 0.05, so that the snapshots show the same stages (front formed,
+    half way, at the far wall) in a smaller box. n = 5000: the paper's times."""
+    if n == 5000:
+        return FRONT_TIMES
+    f = (n / 5000.0) ** 0.5
+    return tuple(round(round(t * f / 0.05) * 0.05, 2) for t in FRONT_TIMES)
+
+
 def _front_base(n: int, equilibration: float, duration: float) -> dict:
     """Sec. 4.1 (Figs. 1-2): gamma = 0, eps = 0.9, T = 0.1, F = 500, eta = 0.8, walls, 5:1;
     the same keys as evmd/examples/front.toml plus what the figures need."""
@@ -92,7 +103,8 @@ FRONT_ASSUMPTIONS = (
     "before the force is switched on the compressed state is equilibrated with the force off "
     "under the T = 0.1 driving (packing.equilibration; the paper does not say how long)",
     "times are counted from the force switch-on; the snapshots at t = 2.6, 6.3, 8.5 are "
-    "trajectory frames (trajectory_interval 0.05, as crosscheck's front)",
+    "trajectory frames (trajectory_interval 0.05, as crosscheck's front); at the quick and "
+    "medium scales they are scaled with the box length (front_times)",
     "Fig. 2's three profile times are not given: the figure shows the start, middle and "
     "end of the fit window (the front inside the box)",
     "P_x is the momentum of the fluid disks (intruder left out) in 50 x bins, z-integrated",
@@ -211,12 +223,13 @@ def _front(figure: str, scale: str) -> Experiment:
     n, members, eq, forces = {"quick": (400, 1, 2.0, (500.0,)),
                               "medium": (2000, 2, 10.0, (250.0, 500.0, 1000.0)),
                               "paper": (5000, 3, 20.0, (100.0, 250.0, 500.0, 1000.0))}[scale]
-    base = _front_base(n, eq, duration=8.5 if scale == "quick" else 10.0)
+    times = front_times(n)
+    base = _front_base(n, eq, duration=2.5 if scale == "quick" else 10.0)
     if figure == "fig1":
         return Experiment(
             "fig1", scale, "velocity field snapshots of the momentum front (Sec. 4.1)",
             base, {}, 1, "evmd.analysis.profiles.read_frames", "fig1",
-            COMMON_ASSUMPTIONS + FRONT_ASSUMPTIONS, {"times": FRONT_TIMES})
+            COMMON_ASSUMPTIONS + FRONT_ASSUMPTIONS, {"times": times})
     return Experiment(
         "fig2", scale, "P_x(x, t) profiles, front centre and width against t, speeds "
         "against F (Sec. 4.1)",
@@ -226,7 +239,7 @@ def _front(figure: str, scale: str) -> Experiment:
             "the speeds against F (paper: 'both velocities increase with pulling force, "
             "while their ratio is approximately constant') use the forces of the grid; the "
             "paper does not say which",),
-        {"times": FRONT_TIMES, "bins": 50})
+        {"times": times, "bins": 50})
 
 
 def _drag(figure: str, scale: str) -> Experiment:
