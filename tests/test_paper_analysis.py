@@ -58,10 +58,10 @@ def test_packing_profile_of_a_uniform_lattice_is_its_packing_fraction():
     area, whatever straddles the bin edges (and, periodic in x, the box ends)."""
     lx, lz, bins = 60.0, 20.0, 12
     a = lx / bins
-    xs = 0.37 * a + a * np.arange(bins)          # straddles edges: radius 1.25 > 0.37 a? no:
+    xs = 0.37 * a + a * np.arange(bins)
     zs = 2.0 + 4.0 * np.arange(5)
     x = np.repeat(xs, len(zs))
-    r = np.full(len(x), 1.9)                      # 1.9 > 0.37 a = 1.85: crosses the left edge
+    r = np.full(len(x), 1.9)  # 1.9 > 0.37 a = 1.85: every disk crosses its bin's left edge
     eta_true = len(x) * np.pi * 1.9**2 / (lx * lz)
     _, eta = packing_profile(x, r, lx, lz, bins, periodic_x=True)
     np.testing.assert_allclose(eta, eta_true, rtol=1e-12)
@@ -82,7 +82,7 @@ def test_packing_profile_equals_quadrature_of_the_chords(rng):
         for k in range(bins):
             lo, hi = max(edges[k], c - rr), min(edges[k + 1], c + rr)
             if hi > lo:
-                ref[k] += integrate.quad(lambda u: 2 * math.sqrt(max(rr**2 - (u - c) ** 2, 0)),
+                ref[k] += integrate.quad(lambda u, c=c, rr=rr: 2 * math.sqrt(max(rr**2 - (u - c) ** 2, 0)),
                                          lo, hi, epsabs=1e-13)[0]
     _, eta = packing_profile(x, r, lx, lz, bins)
     np.testing.assert_allclose(eta * lz * lx / bins, ref, rtol=1e-9, atol=1e-10)
@@ -182,7 +182,7 @@ def test_front_of_particle_frames_and_window(rng):
                                                           0 * x], np.ones_like(x),
                        np.zeros(len(x), int)))
     fa = F.FrontAnalysis(bins=200).compute(frames, force=force, lx=lx)
-    lo, hi = fa.results.window
+    _, hi = fa.results.window
     lead = fa.results.track.centre + 2 * fa.results.track.width
     assert lead[fa.results.time <= hi].max() < 0.8 * lx
     assert not np.any(lead[fa.results.time > hi] < 0.8 * lx)  # nan: the pulse left the box

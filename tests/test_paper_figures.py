@@ -70,7 +70,8 @@ def _law(eta, f, t=1.0):
     return np.where(f <= fx, mu * f, mu * fx * (f / fx) ** BETA)
 
 
-def _records(rng, eps=(0.7, 0.9), temps=(1.0,), rel=0.02, forces=np.logspace(-1, 5, 19)):
+def _records(rng, eps=(0.7, 0.9), temps=(1.0,), rel=0.02, forces=None):
+    forces = np.logspace(-1, 5, 19) if forces is None else forces
     recs = []
     for e in eps:
         for t in temps:
@@ -90,7 +91,7 @@ def test_record_access(rng):
     recs = _records(rng)
     sel = REC.select(recs, dynamics__restitution=0.7, system__packing_fraction=0.6)
     assert len(sel) == 19
-    f, v, s = REC.series(sel, REC.FORCE)
+    f, _, s = REC.series(sel, REC.FORCE)
     assert np.all(np.diff(f) > 0) and np.all(s > 0)
     assert REC.value({"x_mean": None}, "x")[0] != REC.value({"x_mean": None}, "x")[0]  # nan
 

@@ -41,7 +41,7 @@ import numpy as np
 from scipy.optimize import OptimizeWarning, curve_fit
 
 from evmd.analysis.fits import line_fit
-from evmd.analysis.profiles import Profiles, ProfileResults, as_frame, momentum_profile
+from evmd.analysis.profiles import ProfileResults, Profiles, as_frame, momentum_profile
 from evmd.analysis.statistics import Estimate, ensemble_mean, mean_sem
 
 FLOOR = 0.1
@@ -255,7 +255,7 @@ class FrontAnalysis:
         self.results: FrontResults | None = None
 
     def compute(self, frames, force: float | None = None, window=None,
-                lx: float | None = None) -> "FrontAnalysis":
+                lx: float | None = None) -> FrontAnalysis:
         if isinstance(frames, ProfileResults):
             prof = frames
         else:

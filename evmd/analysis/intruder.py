@@ -171,7 +171,7 @@ def stationary_start(time, values, cumulative: bool = False, z_max: float = Z_MA
     t0, t1 = t[0], t[-1]
     res, t_res = None, t0
     need = 4 * kw.get("blocks", 8) + (1 if cumulative else 0)
-    for j in range(int(round(max_fraction / step)) + 1):
+    for j in range(round(max_fraction / step) + 1):
         ts = t0 + j * step * (t1 - t0)
         sel = t >= ts - 1e-9
         if res is not None and sel.sum() < need:
@@ -216,7 +216,7 @@ class IntruderAnalysis:
 
     def compute(self, run, force: float | None = None, intruder_mass: float | None = None,
                 fluid_mass: float | None = None, t_start: float | None = None
-                ) -> "IntruderAnalysis":
+                ) -> IntruderAnalysis:
         if isinstance(run, dict):
             obs = run
             if None in (force, intruder_mass, fluid_mass):

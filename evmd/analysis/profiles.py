@@ -202,7 +202,7 @@ class Profiles:
         self.include_intruder = bool(include_intruder)
         self.results: ProfileResults | None = None
 
-    def compute(self, frames, lx: float | None = None, lz: float | None = None) -> "Profiles":
+    def compute(self, frames, lx: float | None = None, lz: float | None = None) -> Profiles:
         if isinstance(frames, (str, Path)):
             frames = read_frames(frames)
         fs = [as_frame(f, lx, lz) for f in frames]

@@ -230,7 +230,7 @@ class ForceVelocity:
         self.p_min, self.min_linear, self.min_power = float(p_min), int(min_linear), int(min_power)
         self.results: ResponseResults | None = None
 
-    def compute(self, force, v, v_sem) -> "ForceVelocity":
+    def compute(self, force, v, v_sem) -> ForceVelocity:
         f, y, s = _arrays(force, v, v_sem)
         try:
             lin = linear_regime(f, y, s, self.p_min, self.min_linear)

@@ -62,7 +62,7 @@ def select(records, **fixed) -> list[dict]:
 
 def series(records, x_key: str, y_key: str = VELOCITY):
     """(x, y, y_sem) arrays sorted by the grid coordinate ``x_key``."""
-    rows = sorted(((float(r[x_key]),) + value(r, y_key) for r in records if x_key in r))
+    rows = sorted((float(r[x_key]),) + value(r, y_key) for r in records if x_key in r)
     if not rows:
         return np.array([]), np.array([]), np.array([])
     x, y, s = (np.array(c) for c in zip(*rows))
