@@ -78,19 +78,35 @@ def front_times(n: int) -> tuple:
     return tuple(round(round(t * f / 0.05) * 0.05, 2) for t in FRONT_TIMES)
 
 
+def _example(name: str) -> dict:
+    """The config dict of evmd/examples/<name>.toml (the shipped examples are the base of the
+    experiments, so that the paper's parameters are written down once)."""
+    import tomllib
+    from pathlib import Path
+
+    with open(Path(__file__).resolve().parents[1] / "examples" / f"{name}.toml", "rb") as fh:
+        return tomllib.load(fh)
+
+
+def _merged(base: dict, over: dict) -> dict:
+    out = copy.deepcopy(base)
+    for sec, vals in over.items():
+        out.setdefault(sec, {}).update(vals)
+    return out
+
+
 def _front_base(n: int, equilibration: float, duration: float) -> dict:
-    """Sec. 4.1 (Figs. 1-2): gamma = 0, eps = 0.9, T = 0.1, F = 500, eta = 0.8, walls, 5:1;
-    the same keys as evmd/examples/front.toml plus what the figures need."""
-    return {
-        "system": {"n": n, "packing_fraction": 0.8, "aspect_ratio": 5.0, "boundary": "walls"},
-        "dynamics": {"restitution": 0.9, "friction": 0.0, "wall_restitution": 1.0},
-        "driving": {"kind": "auto", "temperature": 0.1, "frequency": "enskog"},
-        "intruder": {"enabled": True, "radius": 2.0, "mass": 4.0, "force": 500.0,
-                     "position": "left"},
+    """Sec. 4.1 (Figs. 1-2): evmd/examples/front.toml (gamma = 0, eps = 0.9, T = 0.1,
+    F = 500, eta = 0.8, walls, 5:1, intruder at the left) plus what the figures need."""
+    return _merged(_example("front"), {
+        "system": {"n": n},
+        "dynamics": {"wall_restitution": 1.0},
+        "driving": {"frequency": "enskog"},
+        "intruder": {"radius": 2.0, "mass": 4.0},
         "packing": {"equilibration": equilibration, "equilibration_dynamics": "run"},
-        "run": {"equilibration": 0.0, "duration": duration, "sample_interval": 0.1, "seed": 1},
+        "run": {"equilibration": 0.0, "duration": duration, "sample_interval": 0.1},
         "output": {"trajectory_interval": 0.05},
-    }
+    })
 
 
 FRONT_ASSUMPTIONS = (
@@ -116,19 +132,16 @@ FRONT_ASSUMPTIONS = (
 # ----------------------------------------------------------------------------- Sec. 4.2
 def _drag_base(n: int, restitution: float, temperature: float, equilibration: float,
                duration: float, compress_equilibration: float) -> dict:
-    """Sec. 4.2 (Figs. 3-6): N grains, gamma = 1, walls in z, periodic in x, aspect 1:2,
-    R_0 = 2, m_0 = 4, f_dr = omega_E; the same keys as evmd/examples/intruder.toml."""
-    return {
-        "system": {"n": n, "packing_fraction": 0.6, "aspect_ratio": 0.5,
-                   "boundary": "periodic-x"},
-        "dynamics": {"restitution": restitution, "friction": 1.0},
-        "driving": {"kind": "auto", "temperature": temperature, "frequency": "enskog"},
-        "intruder": {"enabled": True, "radius": 2.0, "mass": 4.0, "force": 1.0,
-                     "position": "center"},
+    """Sec. 4.2 (Figs. 3-6): evmd/examples/intruder.toml (gamma = 1, walls in z, periodic in
+    x, aspect 1:2, R_0 = 2, m_0 = 4, f_dr = omega_E) at N grains."""
+    return _merged(_example("intruder"), {
+        "system": {"n": n, "packing_fraction": 0.6},
+        "dynamics": {"restitution": restitution},
+        "driving": {"temperature": temperature},
+        "intruder": {"force": 1.0, "position": "center"},
         "packing": {"equilibration": compress_equilibration, "equilibration_dynamics": "run"},
-        "run": {"equilibration": equilibration, "duration": duration, "sample_interval": 0.05,
-                "seed": 1},
-    }
+        "run": {"equilibration": equilibration, "duration": duration, "sample_interval": 0.05},
+    })
 
 
 DRAG_ASSUMPTIONS = (
