@@ -263,9 +263,13 @@ def kill_experiment(cfg_file, out, rng, max_kills):
             if data.complete:
                 break
             stalls = 0 if data.time > t_before else stalls + 1
-            if stalls >= 3:
-                scale, stalls = scale * 1.5, 0
-    res = cli("resume", out, "-q", "--no-summary", timeout=300)
+        else:
+            stalls += 1  # killed before the first checkpoint: start-up slower than the window
+        if stalls >= 3:
+            scale, stalls = scale * 1.5, 0
+    # every kill may have landed in start-up (a loaded machine): then no run.h5 to resume
+    final = ["resume", out] if (out / "run.h5").exists() else ["run", cfg_file, "--out", out]
+    res = cli(*final, "-q", "--no-summary", timeout=300)
     assert res.returncode == 0, res.stderr
     assert RunData(out).complete
     leftovers = [p for p in (out / "trajectory").iterdir() if p.suffix != ".h5"]

@@ -181,9 +181,6 @@ _OPTS = {}
 if NRT_OFF:
     _OPTS["_nrt"] = False
 
-_KERNELS = []  # every dispatcher made by ``kernel``, in definition order
-
-
 def kernel(fn=None, *, inline=False):
     """Decorator for kernel functions (``@kernel`` or ``@kernel(inline=True)``)."""
     opts = dict(_OPTS)
@@ -193,7 +190,6 @@ def kernel(fn=None, *, inline=False):
     def wrap(f):
         dispatcher = nb.njit(**opts)(f)
         _enable_cache(dispatcher, opts)
-        _KERNELS.append(dispatcher)
         return dispatcher
 
     return wrap(fn) if fn is not None else wrap
