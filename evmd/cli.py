@@ -237,6 +237,11 @@ from evmd.campaign.cli import app as campaign_app  # noqa: E402
 app.add_typer(campaign_app, name="campaign")
 app.command("sweep")(sweep_cmd)
 
+# `evmd paper FIGURE`: the paper's figures end to end (evmd/paper/cli.py)
+from evmd.paper.cli import paper_cmd  # noqa: E402
+
+app.command("paper")(paper_cmd)
+
 
 def main(argv=None):
     """Console-script entry point."""
