@@ -165,7 +165,13 @@ def plot_cmd(run_dir: Path = typer.Argument(..., help="run directory (or run.h5)
     """Write PNG figures of temperature, momentum and intruder motion against time."""
     from evmd.analysis.plotting import plot_run
     try:
-        for p in plot_run(run_dir, out):
+        paths = plot_run(run_dir, out)
+        if not paths:
+            run = RunData(run_dir)
+            typer.echo(f"evmd: note: {run.path} holds no samples yet ("
+                       f"{'complete' if run.complete else 'in progress or stopped'} at "
+                       f"t = {run.time:.6g} of {run.target:.6g}); no figures written", err=True)
+        for p in paths:
             typer.echo(str(p))
     except USER_ERRORS as exc:
         _fail(exc)

@@ -27,11 +27,14 @@ def _save(fig, path):
 
 def plot_run(run_dir, out_dir=None) -> list[Path]:
     """Write the figures of the run in ``run_dir`` to ``out_dir`` (default DIR/plots);
-    returns their paths."""
+    returns their paths. Runs in progress and stopped runs are drawn up to their last
+    checkpoint; a run with no stored sample yet gives no figure (an empty list)."""
     run = RunData(run_dir)
+    obs, cfg = run.observables, run.config
+    if not len(obs.get("time", ())):
+        return []
     out = Path(out_dir) if out_dir is not None else run.path.parent / "plots"
     out.mkdir(parents=True, exist_ok=True)
-    obs, cfg = run.observables, run.config
     t = obs["time"]
     gamma = cfg.dynamics.friction
     force = cfg.intruder.force if cfg.intruder.enabled else 0.0

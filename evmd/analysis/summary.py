@@ -24,6 +24,11 @@ from evmd.analysis.statistics import mean_sem, rate_estimate
 
 # unit and meaning of every key summarize() can return (the *_sem keys: the same unit)
 KEYS = {
+    "complete": ("", "whether the run reached its end time (else in progress or stopped: its "
+                     "data end at the last checkpoint; `evmd resume DIR` continues it)"),
+    "checkpoint_time": ("time", "simulated time the stored data reach (the last checkpoint)"),
+    "target": ("time", "end time of the run"),
+    "note": ("", "what an incomplete run holds, in words"),
     "time": ("time", "time of the last sample"),
     "samples": ("", "samples of the observables"),
     "stationary_samples": ("", "samples at t >= run.equilibration, used for the means"),
@@ -61,6 +66,8 @@ NOT_APPLICABLE = {
     "energy_relative_drift": "conservative runs only (eps = 1, gamma = 0, no kicks or force)",
     "events_per_second": "no time in the event loop",
     "collision_frequency": "fewer than two stationary samples",
+    "guarded_fraction": "no collisions yet",
+    "time": "no samples stored yet",
 }
 
 
@@ -73,28 +80,53 @@ def sem_key(key: str) -> str:
 def summarize(run) -> dict:
     """Summary dict of a RunData (or anything with .observables, .config, .counters,
     .wall_seconds, .derived): the keys of ``KEYS`` (units and meanings there), means with
-    their standard errors in ``*_sem``; None where a key does not apply (``NOT_APPLICABLE``)."""
+    their standard errors in ``*_sem``; None where a key does not apply (``NOT_APPLICABLE``).
+
+    Works on runs in progress and on stopped runs (Ctrl-C, watchdog, full disk), also with no
+    stored sample at all: ``complete``, ``checkpoint_time`` and ``target`` say what is there,
+    ``note`` says it in words, and only the keys that need no sample are given."""
     obs = run.observables
     cfg = run.config
     der = run.derived
-    t = obs["time"]
-    sel = t >= cfg.run.equilibration - 1e-12
+    t = np.asarray(obs.get("time", ()), dtype=float)
     n = int(der["n_particles"])
+    complete = bool(getattr(run, "complete", True))
     out = {
-        "time": float(t[-1]) if len(t) else 0.0,
+        "complete": complete,
+        "checkpoint_time": float(getattr(run, "time", t[-1] if len(t) else 0.0)),
+        "target": float(getattr(run, "target", math.nan)),
+    }
+    if not complete:
+        out["note"] = (f"incomplete run (in progress or stopped): data up to its last checkpoint, "
+                       f"t = {out['checkpoint_time']:.6g} of {out['target']:.6g}, "
+                       f"{len(t)} sample(s)")
+    out.update({
+        "time": float(t[-1]) if len(t) else None,
         "samples": int(len(t)),
-        "stationary_samples": int(sel.sum()),
+        "stationary_samples": int(np.sum(t >= cfg.run.equilibration - 1e-12)),
         "events": int(run.counters.get("events", 0)),
         "collisions": int(run.counters.get("collisions", 0)),
         "wall_seconds": float(run.wall_seconds),
-    }
+    })
     out["events_per_second"] = out["events"] / out["wall_seconds"] if out["wall_seconds"] else None
-    if out["collisions"]:
-        out["guarded_fraction"] = run.counters.get("guarded_collisions", 0) / out["collisions"]
+    out["guarded_fraction"] = (run.counters.get("guarded_collisions", 0) / out["collisions"]
+                               if out["collisions"] else None)
+    out["temperature_target"] = cfg.driving.temperature
+    if len(t):
+        _sample_means(out, obs, cfg, der, t, n)
+    for k in ("kick_amplitude", "kick_frequency", "enskog_frequency", "packing_fraction"):
+        if k in der:
+            out[k] = der[k]
+    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+            for k, v in out.items()}
+
+
+def _sample_means(out, obs, cfg, der, t, n):
+    """The keys that need samples (at least one; rates at least two stationary ones)."""
+    sel = t >= cfg.run.equilibration - 1e-12
     ts, tw = t[sel], obs["temperature"][sel]
     est = mean_sem(tw)
     out["temperature_mean"], out["temperature_sem"] = est.mean, est.sem
-    out["temperature_target"] = cfg.driving.temperature
     for sp in ("small", "big"):
         e = mean_sem(obs[f"temperature_{sp}"][sel])
         out[f"temperature_{sp}_mean"], out[f"temperature_{sp}_sem"] = e.mean, e.sem
@@ -129,11 +161,6 @@ def summarize(run) -> dict:
             out["mobility_sem"] = v.sem / abs(f)
         if cfg.dynamics.friction > 0:
             out["intruder_free_velocity"] = f / (cfg.intruder.mass * cfg.dynamics.friction)
-    for k in ("kick_amplitude", "kick_frequency", "enskog_frequency", "packing_fraction"):
-        if k in der:
-            out[k] = der[k]
-    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
-            for k, v in out.items()}
 
 
 def format_table(summary: dict) -> str:
