@@ -35,6 +35,12 @@ USER_ERRORS = (ConfigError, RunExistsError, RunFileError, SimulationError, FileN
                RunBusyError, RunWriteError, PermissionError, CheckpointError)
 
 
+def _warn(summary: dict) -> None:
+    """The summary's warning (a large guarded fraction), once, on stderr."""
+    if summary.get("warning"):
+        typer.echo(f"evmd: warning: {summary['warning']}", err=True)
+
+
 def _fail(exc) -> None:
     typer.echo(f"evmd: error: {exc}", err=True)
     raise typer.Exit(2)
@@ -86,6 +92,7 @@ def summary_cmd(run_dir: Path = typer.Argument(..., help="run directory (or run.
         s = summarize(RunData(run_dir))
     except USER_ERRORS as exc:
         _fail(exc)
+    _warn(s)
     if as_json:
         typer.echo(json.dumps(s))
     else:
@@ -135,8 +142,10 @@ def _simulate(job, run_dir, summary: bool) -> None:
     with one line (the run directory then holds the last checkpoint)."""
     try:
         path = job()
+        s = summarize(RunData(path))
+        _warn(s)
         if summary:
-            typer.echo(format_table(summarize(RunData(path))))
+            typer.echo(format_table(s))
     except USER_ERRORS as exc:
         _fail(exc)
     except KeyboardInterrupt:

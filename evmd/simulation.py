@@ -461,8 +461,7 @@ class Simulation:
                             f"t = {self.time + _t_of_s(s_now, gamma):.6g} "
                             f"(run.watchdog_factor = {self.config.run.watchdog_factor} x the "
                             f"Enskog estimate); this is inelastic collapse or a jammed state; "
-                            f"use dynamics.collapse_guard = \"tc\" or a larger "
-                            f"dynamics.tc_time")
+                            f"{_watchdog_advice(self.config)}")
                     if status == ST_NAN:
                         raise SimulationError(f"non-finite event time near t = {self.time}")
                     assert status == ST_BUDGET
@@ -567,6 +566,21 @@ _SP = ("small", "big", "intruder")
 def _read_only(view: np.ndarray) -> np.ndarray:
     view.flags.writeable = False
     return view
+
+
+def _watchdog_advice(cfg) -> str:
+    """What to change after a watchdog stop, given the guard already in use."""
+    d = cfg.dynamics
+    if d.restitution == 1.0 and d.wall_restitution == 1.0:
+        return (f"elastic collisions need no guard: lower system.packing_fraction (now "
+                f"{cfg.system.packing_fraction:g}) or raise run.watchdog_factor")
+    if d.collapse_guard == "none":
+        return 'use dynamics.collapse_guard = "tc"'
+    if d.collapse_guard == "velocity":
+        return (f'use dynamics.collapse_guard = "both" or a larger dynamics.guard_velocity '
+                f"(now {d.guard_velocity:g})")
+    return (f'dynamics.collapse_guard = "{d.collapse_guard}" is on: use a larger '
+            f"dynamics.tc_time (now {d.tc_time:g}) or raise run.watchdog_factor")
 
 
 def _t_of_s(s, gamma):

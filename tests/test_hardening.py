@@ -72,3 +72,53 @@ def test_summary_and_plot_of_a_run_without_samples(tmp_path, n_samples):
         assert "holds no samples yet" in res.stderr and not (out / "plots").exists()
     else:
         assert (out / "plots" / "temperature.png").stat().st_size > 0
+
+
+# ----------------------------------------------------------------------------- items 9, 10
+def toml_of(d: dict) -> str:
+    return "".join(f"[{sec}]\n" + "".join(f"{k} = {json.dumps(v)}\n" for k, v in keys.items())
+                   for sec, keys in d.items())
+
+
+def test_guarded_fraction_is_in_every_table_and_warned_once(tmp_path):
+    """Guards issue 19 item 9: the collapse guard made collisions elastic without saying so.
+    guarded_fraction is a row of every summary table (also when it is 0), and above
+    summary.GUARD_WARN_FRACTION the run and `evmd summary` warn once on stderr, and the
+    summary carries the warning as a field."""
+    from evmd.analysis.summary import GUARD_WARN_FRACTION
+
+    heavy = {"system": {"n": 100, "packing_fraction": 0.6},  # about 35% guarded
+             "dynamics": {"restitution": 0.5, "friction": 1.0, "tc_time": 0.05},
+             "run": {"duration": 1.0, "sample_interval": 0.1}}
+    (tmp_path / "heavy.toml").write_text(toml_of(heavy))
+    (tmp_path / "light.toml").write_text(toml_of(SMALL))
+    res = invoke(["run", tmp_path / "heavy.toml", "--out", tmp_path / "h", "-q"])
+    assert res.exit_code == 0, res.stderr
+    assert res.stderr.count("evmd: warning: guarded_fraction = ") == 1, res.stderr
+    row = next(r for r in res.stdout.splitlines() if r.startswith("guarded_fraction"))
+    assert float(row.split()[1]) > GUARD_WARN_FRACTION
+    res = invoke(["summary", tmp_path / "h", "--json"])
+    assert res.stderr.count("evmd: warning: guarded_fraction") == 1
+    assert "collapse guard" in json.loads(res.stdout)["warning"]
+    res = invoke(["run", tmp_path / "light.toml", "--out", tmp_path / "l", "-q"])
+    assert res.exit_code == 0 and "warning" not in res.stderr, res.stderr
+    row = next(r for r in res.stdout.splitlines() if r.startswith("guarded_fraction"))
+    assert float(row.split()[1]) <= GUARD_WARN_FRACTION
+    assert "warning" not in json.loads(invoke(["summary", tmp_path / "l", "--json"]).stdout)
+
+
+@pytest.mark.parametrize("guard, advice", [
+    ("tc", 'dynamics.collapse_guard = "tc" is on: use a larger dynamics.tc_time (now 1e-05)'),
+    ("none", 'use dynamics.collapse_guard = "tc"'),
+    ("velocity", 'use dynamics.collapse_guard = "both" or a larger dynamics.guard_velocity')])
+def test_watchdog_advice_fits_the_guard_in_use(guard, advice):
+    """Guards issue 19 item 10: the watchdog recommended collapse_guard = "tc" when it was
+    already on; the advice names what to change given the guard in use."""
+    sim = evmd.Simulation({"system": {"n": 200, "packing_fraction": 0.3},
+                           "dynamics": {"restitution": 0.9, "collapse_guard": guard}})
+    sim.derived.expected_event_rate = 1e-3  # trips the watchdog at once
+    with pytest.raises(evmd.SimulationError) as err:
+        sim.run(duration=2000.0)
+    assert advice in str(err.value)
+    if guard == "tc":
+        assert 'use dynamics.collapse_guard = "tc"' not in str(err.value)

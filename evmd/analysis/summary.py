@@ -22,6 +22,11 @@ import numpy as np
 
 from evmd.analysis.statistics import mean_sem, rate_estimate
 
+GUARD_WARN_FRACTION = 0.005
+"""guarded_fraction above which the summary warns: the collapse guard (collisions made elastic)
+measurably shifts the temperature there; measured with benchmarks/guard_effect.py, see
+docs/robustness.md ("The collapse guard")"""
+
 # unit and meaning of every key summarize() can return (the *_sem keys: the same unit)
 KEYS = {
     "complete": ("", "whether the run reached its end time (else in progress or stopped: its "
@@ -29,6 +34,7 @@ KEYS = {
     "checkpoint_time": ("time", "simulated time the stored data reach (the last checkpoint)"),
     "target": ("time", "end time of the run"),
     "note": ("", "what an incomplete run holds, in words"),
+    "warning": ("", "what in the run may be silently wrong (a large guarded_fraction)"),
     "time": ("time", "time of the last sample"),
     "samples": ("", "samples of the observables"),
     "stationary_samples": ("", "samples at t >= run.equilibration, used for the means"),
@@ -111,6 +117,13 @@ def summarize(run) -> dict:
     out["events_per_second"] = out["events"] / out["wall_seconds"] if out["wall_seconds"] else None
     out["guarded_fraction"] = (run.counters.get("guarded_collisions", 0) / out["collisions"]
                                if out["collisions"] else None)
+    f = out["guarded_fraction"]
+    if f is not None and f > GUARD_WARN_FRACTION:
+        out["warning"] = (f"guarded_fraction = {f:.3g} > {GUARD_WARN_FRACTION:g}: the collapse "
+                          f"guard made that share of the collisions elastic, which shifts the "
+                          f"temperature measurably (docs/robustness.md); use a smaller "
+                          f"dynamics.tc_time (now {cfg.dynamics.tc_time:g}) or a larger "
+                          f"restitution")
     out["temperature_target"] = cfg.driving.temperature
     if len(t):
         _sample_means(out, obs, cfg, der, t, n)
