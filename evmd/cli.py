@@ -20,6 +20,7 @@ import typer
 from evmd.analysis.summary import KEYS as SUMMARY_KEYS
 from evmd.analysis.summary import format_table, sem_key, summarize
 from evmd.config import Config, ConfigError, load_config, to_toml
+from evmd.interrupt import Interrupted, raise_on_signals
 from evmd.io.checkpoint import CheckpointError
 from evmd.io.runfile import RunData, RunFileError
 from evmd.jobs.run import RunBusyError, RunExistsError, RunWriteError
@@ -141,17 +142,27 @@ def _simulate(job, run_dir, summary: bool) -> None:
     """Run ``job()`` (returns the run file), print the summary; user errors and Ctrl-C end
     with one line (the run directory then holds the last checkpoint)."""
     try:
-        path = job()
+        with raise_on_signals():  # SIGTERM & co. in start-up or writing: one line, not silence
+            path = job()
         s = summarize(RunData(path))
         _warn(s)
         if summary:
             typer.echo(format_table(s))
     except USER_ERRORS as exc:
         _fail(exc)
-    except KeyboardInterrupt:
-        typer.echo(f"evmd: interrupted; {run_dir}/run.h5 holds the last checkpoint; continue "
-                   f"with `evmd resume {run_dir}`", err=True)
-        raise typer.Exit(130)
+    except KeyboardInterrupt as exc:
+        name = exc.name if isinstance(exc, Interrupted) else "SIGINT"
+        t = getattr(exc, "checkpoint_time", None)
+        if t is not None:
+            where = f"checkpoint at t = {t:.6g} written to {run_dir}/run.h5"
+        elif (Path(run_dir) / "run.h5").exists():
+            where = f"{run_dir}/run.h5 holds the last checkpoint"
+        else:
+            where = f"before the run started, nothing was written to {run_dir}"
+        then = (f"continue with `evmd resume {run_dir}`" if (Path(run_dir) / "run.h5").exists()
+                else "start it again")
+        typer.echo(f"evmd: interrupted by {name}; {where}; {then}", err=True)
+        raise typer.Exit(exc.status if isinstance(exc, Interrupted) else 130)
 
 
 @app.command("resume")

@@ -417,11 +417,15 @@ class Simulation:
             self._warm = True
 
     def run(self, until: float | None = None, duration: float | None = None,
-            progress=None, events_per_call: int = 1 << 21):
+            progress=None, events_per_call: int = 1 << 21, graceful: bool = False):
         """Advance to time ``until`` (or by ``duration``) [time].
 
         progress: optional callable(sim, events_in_call) called at least every
         ``events_per_call`` events (for progress bars and wall-time checkpoints).
+        Ctrl-C raises evmd.interrupt.Interrupted (a KeyboardInterrupt) when the compiled loop
+        returns. graceful: also on SIGTERM, SIGHUP, SIGUSR1/2, SIGXCPU, and only at the next
+        stop (operation time or 1/gamma, all clocks agreed: ``checkpoint()`` works and adds no
+        stop); a run that reaches ``until`` returns normally. A second signal raises at once.
         """
         if (until is None) == (duration is None):
             raise ValueError("give exactly one of until= or duration=")
@@ -440,7 +444,7 @@ class Simulation:
         max_epoch = 1.0 / gamma if gamma > 0 else math.inf
         watch = max(100_000, 20 * self.n)
         max_rate = self.config.run.watchdog_factor * self.derived.expected_event_rate
-        with InterruptGuard() as interrupt:  # Ctrl-C: KeyboardInterrupt between calls
+        with InterruptGuard(graceful) as interrupt:  # Ctrl-C: KeyboardInterrupt between calls
             self._trigger(self.time)
             while self.time < target:
                 t_stop = min(target, self._next_operation_time(), self.time + max_epoch)
@@ -468,7 +472,10 @@ class Simulation:
                 engine.rebase(self.w, self.prm, s_end)
                 self.time = t_stop
                 self._trigger(self.time)
-            interrupt.check()
+                if self.time < target:
+                    interrupt.check(at_stop=True)
+            if not graceful:
+                interrupt.check()
         return self
 
     def finish(self):

@@ -122,3 +122,67 @@ def test_watchdog_advice_fits_the_guard_in_use(guard, advice):
     assert advice in str(err.value)
     if guard == "tc":
         assert 'use dynamics.collapse_guard = "tc"' not in str(err.value)
+
+
+# ----------------------------------------------------------------------------- item 2
+DRIVEN = {"system": {"n": 120, "packing_fraction": 0.5, "boundary": "periodic-x"},
+          "dynamics": {"restitution": 0.9, "friction": 1.0},
+          "driving": {"kind": "single"},
+          "intruder": {"enabled": True, "force": 5.0}}
+
+
+def driven(duration, **output):
+    return {**DRIVEN, "run": {"duration": duration, "sample_interval": 0.05, "seed": 11},
+            "output": {"trajectory_interval": 0.1, **output}}
+
+
+def _default_signals():
+    """In the child before exec: signals as at a terminal (a test suite started in the
+    background inherits SIGINT ignored, and so would evmd)."""
+    for s in (signal.SIGINT, signal.SIGTERM, signal.SIGUSR1):
+        signal.signal(s, signal.SIG_DFL)
+
+
+def start_and_wait_for_event_loop(args, lines=3):
+    """Start `evmd ...` with status lines on stderr and return once ``lines`` of them came:
+    the run is then inside its event loop, however long start-up took (cold numba cache,
+    loaded machine): nothing here depends on timing."""
+    proc = subprocess.Popen([*EVMD, *map(str, args), "--no-summary", "--progress-every", "0"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=_default_signals)
+    for _ in range(lines):
+        line = proc.stderr.readline()
+        assert line.startswith("evmd: t = "), line + proc.stderr.read()
+    return proc
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGUSR1])
+def test_signal_writes_a_checkpoint_at_the_current_time(tmp_path, sig):
+    """Guards issue 19 item 2: Ctrl-C and SIGTERM saved no checkpoint (the resume point was
+    the last periodic one: t = 0 in the first 10 minutes) and SIGTERM exited silently. On
+    SIGINT/SIGTERM/SIGUSR1 `evmd run` writes a checkpoint at the next stop of the event loop
+    (within one sample interval of the signal), exits with 128 + the signal number and one
+    line naming the run directory and `evmd resume`; the resumed run is bitwise the
+    uninterrupted one (compared with tests/test_checkpoint.py's snapshot)."""
+    from tests.test_checkpoint import assert_bitwise, files_open, snapshot
+
+    (tmp_path / "c.toml").write_text(toml_of(driven(1000.0)))  # never ends by itself here
+    out = tmp_path / "r"
+    proc = start_and_wait_for_event_loop(["run", tmp_path / "c.toml", "--out", out])
+    proc.send_signal(sig)
+    rest = proc.stderr.read()
+    assert proc.wait() == 128 + sig, rest
+    lines = rest.strip().splitlines()
+    assert len(lines) >= 1 and "Traceback" not in rest, rest
+    msg = lines[-1]
+    assert msg.startswith(f"evmd: interrupted by {signal.Signals(sig).name}; checkpoint at t = ")
+    assert str(out) in msg and f"evmd resume {out}" in msg
+    data = files_open(out)
+    assert data.time > 0 and not data.complete  # not the start checkpoint: t = 0
+    assert data.observables["time"][-1] == data.time or data.time % 1.0 == 0.0
+    until = data.time + 0.5
+    res = subprocess.run([*EVMD, "resume", out, "--until", str(until), "-q", "--no-summary"],
+                         capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    evmd.run({**driven(until)}, tmp_path / "ref")
+    assert_bitwise(snapshot(tmp_path / "ref"), snapshot(out), min_samples=5)

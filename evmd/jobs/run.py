@@ -28,6 +28,7 @@ from pathlib import Path
 
 from evmd import __version__
 from evmd.config import Config, ConfigError, as_config, check_run_plan
+from evmd.interrupt import Interrupted
 from evmd.io.checkpoint import remove_stale_tmp
 from evmd.io.runfile import (
     RUN_FILE,
@@ -168,7 +169,13 @@ def _drive(sim, runfile, log, traj, quiet, progress_interval, stream, first_writ
         with ProgressReporter(runfile.start_time, runfile.target, quiet=quiet,
                               interval=progress_interval, stream=stream,
                               t_now=sim.time) as progress:
-            sim.run(until=runfile.target, progress=progress)
+            try:
+                sim.run(until=runfile.target, progress=progress, graceful=True)
+            except Interrupted as exc:  # SIGINT, SIGTERM, SIGUSR1 ...: stopped at a stop
+                if exc.at_stop:  # all clocks agree: a checkpoint here adds no epoch boundary
+                    runfile.write(sim, log, traj)
+                    exc.checkpoint_time = sim.time
+                raise
         runfile.write(sim, log, traj, complete=True)
     except BaseException as exc:
         if traj is not None:
