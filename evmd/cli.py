@@ -12,6 +12,7 @@ import json
 import math
 import os
 import sys
+import warnings
 from pathlib import Path
 from typing import Optional
 
@@ -19,9 +20,9 @@ import typer
 
 from evmd.analysis.summary import KEYS as SUMMARY_KEYS
 from evmd.analysis.summary import format_table, sem_key, summarize
-from evmd.config import Config, ConfigError, load_config, to_toml
+from evmd.config import Config, ConfigError, clip, load_config, to_toml
 from evmd.interrupt import Interrupted, raise_on_signals
-from evmd.io.checkpoint import CheckpointError
+from evmd.io.checkpoint import CheckpointError, os_error_text
 from evmd.io.runfile import RunData, RunFileError
 from evmd.jobs.run import RunBusyError, RunExistsError, RunWriteError
 from evmd.jobs.run import resume as resume_run
@@ -32,8 +33,20 @@ from evmd.simulation import SimulationError
 app = typer.Typer(add_completion=False, no_args_is_help=True, rich_markup_mode=None,
                   help="Event-driven MD of driven granular hard disks (evmd).")
 
-USER_ERRORS = (ConfigError, RunExistsError, RunFileError, SimulationError, FileNotFoundError,
-               RunBusyError, RunWriteError, PermissionError, CheckpointError)
+# OSError: a read-only file system, a full disk, a path through a file, a name too long ...
+USER_ERRORS = (ConfigError, RunExistsError, RunFileError, SimulationError, RunBusyError,
+               RunWriteError, CheckpointError, OSError)
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    """Warnings as one line, as errors are: `evmd: warning: ...`."""
+    typer.echo(f"evmd: warning: {clip(str(message))}", err=True)
+
+
+@app.callback()
+def _cli():
+    """Event-driven MD of driven granular hard disks (evmd)."""
+    warnings.showwarning = _show_warning
 
 
 def _warn(summary: dict) -> None:
@@ -43,7 +56,8 @@ def _warn(summary: dict) -> None:
 
 
 def _fail(exc) -> None:
-    typer.echo(f"evmd: error: {exc}", err=True)
+    text = os_error_text(exc) if isinstance(exc, OSError) else str(exc)
+    typer.echo(f"evmd: error: {clip(text, 1200)}", err=True)
     raise typer.Exit(2)
 
 

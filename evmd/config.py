@@ -214,7 +214,7 @@ class Config:
                 raise ConfigError(f"unknown config section [{name}]{_suggest(name, SECTIONS)}; "
                                   f"allowed: {', '.join(SECTIONS)}")
             if not isinstance(value, dict):
-                raise ConfigError(f"[{name}] must be a table, got {value!r}")
+                raise ConfigError(f"[{name}] must be a table, got {short(value)}")
             kwargs[name] = _build_section(name, SECTIONS[name], value)
         cfg = cls(**kwargs)
         validate(cfg, plan=not stored)
@@ -244,14 +244,28 @@ def load_config(path: str | Path) -> Config:
         return as_config(path)
     path = Path(path)
     try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
+        raw = path.read_bytes()
     except FileNotFoundError:
         raise ConfigError(f"config file {path} does not exist") from None
     except IsADirectoryError:
         raise ConfigError(f"config file {path} is a directory") from None
+    except OSError as exc:
+        raise ConfigError(f"config file {clip(path, 120)} cannot be read ({exc.strerror})") from None
+    if raw.startswith(b"\xef\xbb\xbf"):  # a UTF-8 byte-order mark (some Windows editors)
+        raw = raw[3:]
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw[:exc.start].count(b"\n") + 1
+        raise ConfigError(f"config file {path} is not UTF-8 text: byte 0x{raw[exc.start]:02x} "
+                          f"on line {line}; allowed: a UTF-8 TOML file (save it as UTF-8)") from None
+    try:
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"config file {path} is not valid TOML: {exc}") from None
+    if not data:
+        warnings.warn(f"config file {path} sets nothing: the library defaults are used (`evmd "
+                      f"config` prints them)", UserWarning, stacklevel=1)
     system = data.get("system")
     if isinstance(system, dict) and isinstance(system.get("initial"), str) and system["initial"]:
         initial = Path(system["initial"]).expanduser()
@@ -361,23 +375,23 @@ def _coerce(name, val, default):
         val = val.tolist()
     if isinstance(default, bool):
         if not _is_bool(val):
-            raise ConfigError(f"{name} must be true or false, got {val!r}")
+            raise ConfigError(f"{name} must be true or false, got {short(val)}")
         return bool(val)
     if isinstance(default, int):
         if _is_bool(val) or not isinstance(val, numbers.Real):
-            raise ConfigError(f"{name} must be an integer, got {val!r}")
+            raise ConfigError(f"{name} must be an integer, got {short(val)}")
         if isinstance(val, numbers.Integral):
             return int(val)
         if float(val).is_integer():
             return int(val)
-        raise ConfigError(f"{name} must be an integer, got {val!r}")
+        raise ConfigError(f"{name} must be an integer, got {short(val)}")
     if isinstance(default, float):
         if _is_bool(val) or not isinstance(val, numbers.Real):
-            raise ConfigError(f"{name} must be a number, got {val!r}")
+            raise ConfigError(f"{name} must be a number, got {short(val)}")
         return float(val)
     if isinstance(default, str) and not isinstance(val, str) and name not in (
             "driving.frequency", "intruder.kick_interval", "intruder.position"):
-        raise ConfigError(f"{name} must be a string, got {val!r}")
+        raise ConfigError(f"{name} must be a string, got {short(val)}")
     if isinstance(val, numbers.Real) and not _is_bool(val):
         return float(val)
     if isinstance(val, (list, tuple)):
@@ -385,9 +399,34 @@ def _coerce(name, val, default):
     return val
 
 
+SEED_LIMIT = 2**63  # seeds are stored as HDF5 int64 attributes
+
+
+def clip(text: str, limit: int = 400) -> str:
+    """``text`` cut in the middle to at most about ``limit`` characters: error messages stay one
+    readable line when a value is huge (a 2-million-element array)."""
+    text = str(text)
+    if len(text) <= limit:
+        return text
+    half = limit // 2
+    return f"{text[:half]} ... [{len(text) - 2 * half} characters cut] ... {text[-half:]}"
+
+
+def short(value, limit: int = 80) -> str:
+    """repr of a value for a message, cut to about ``limit`` characters (lists and arrays: the
+    start, the end and their length)."""
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    text = repr(value)
+    if len(text) <= limit:
+        return text
+    n = f" (length {len(value)})" if isinstance(value, (list, tuple, str, dict)) else ""
+    return clip(text, limit) + n
+
+
 def _check(name, value, ok, allowed):
     if not ok:
-        raise ConfigError(f"{name} = {value!r} is not allowed; allowed: {allowed}")
+        raise ConfigError(f"{name} = {short(value)} is not allowed; allowed: {allowed}")
 
 
 def _finite(x):
@@ -452,7 +491,8 @@ def validate(cfg: Config, plan: bool = True) -> None:
            "a finite number >= 0")
     _check("run.sample_interval", r.sample_interval,
            _finite(r.sample_interval) and r.sample_interval > 0, "a finite number > 0")
-    _check("run.seed", r.seed, isinstance(r.seed, int) and r.seed >= 0, "an integer >= 0")
+    _check("run.seed", r.seed, isinstance(r.seed, int) and 0 <= r.seed < SEED_LIMIT,
+           "an integer 0 <= seed < 2**63 (stored as a 64-bit integer)")
     _check("run.watchdog_factor", r.watchdog_factor,
            _finite(r.watchdog_factor) and r.watchdog_factor > 1, "a finite number > 1")
     for key in ("trajectory_interval", "checkpoint_interval", "checkpoint_wall_seconds"):

@@ -600,8 +600,9 @@ def seed_sequence(seed) -> np.random.SeedSequence:
     """SeedSequence from an int >= 0 or a SeedSequence (ensemble member)."""
     if isinstance(seed, np.random.SeedSequence):
         return seed
-    if isinstance(seed, (bool, float)) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ConfigError(f"seed = {seed!r} is not allowed; allowed: an integer >= 0")
+    if (isinstance(seed, (bool, float)) or not isinstance(seed, (int, np.integer)) or seed < 0
+            or seed >= 2**63):
+        raise ConfigError(f"seed = {seed!r} is not allowed; allowed: an integer 0 <= seed < 2**63")
     return np.random.SeedSequence(int(seed))
 
 

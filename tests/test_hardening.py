@@ -2,6 +2,7 @@
 exit status 2, or a note and exit status 0 where the command can still do its job), and no
 data is lost or silently wrong. Each test says in its docstring what it guards."""
 
+import contextlib
 import json
 import os
 import signal
@@ -9,7 +10,6 @@ import subprocess
 import sys
 
 import h5py
-import numpy as np
 import pytest
 from typer.testing import CliRunner
 
@@ -186,3 +186,270 @@ def test_signal_writes_a_checkpoint_at_the_current_time(tmp_path, sig):
     assert res.returncode == 0, res.stderr
     evmd.run({**driven(until)}, tmp_path / "ref")
     assert_bitwise(snapshot(tmp_path / "ref"), snapshot(out), min_samples=5)
+
+
+# ----------------------------------------------------------------------------- items 3, 4, 5
+@contextlib.contextmanager
+def mounted(path, *options):
+    """A tmpfs (options "size=3m") or a read-only bind mount (options "bind", source) at
+    ``path``; skips the test where mounting is not allowed (not root, no CAP_SYS_ADMIN)."""
+    path.mkdir(parents=True, exist_ok=True)
+    if os.geteuid() != 0:
+        pytest.skip("mounting a file system needs root")
+    if options[0] == "bind":
+        cmds = [["mount", "--bind", str(options[1]), str(path)],
+                ["mount", "-o", "remount,bind,ro", str(path)]]
+    else:
+        cmds = [["mount", "-t", "tmpfs", "-o", options[0], "tmpfs", str(path)]]
+    for k, cmd in enumerate(cmds):
+        res = subprocess.run(cmd, capture_output=True, text=True)
+        if res.returncode != 0:
+            if k:
+                subprocess.run(["umount", str(path)])
+            pytest.skip(f"cannot mount here: {res.stderr.strip()}")
+    try:
+        yield path
+    finally:
+        subprocess.run(["umount", "-l", str(path)], check=True)
+
+
+FULL = {"system": {"n": 2000, "packing_fraction": 0.5},
+        "dynamics": {"restitution": 0.9, "friction": 1.0},
+        "run": {"duration": 2.0, "sample_interval": 0.05, "seed": 3},
+        "output": {"trajectory_interval": 0.05, "checkpoint_interval": 0.5}}  # ~96 kB a frame
+
+
+def referenced_only(out):
+    """Every file in DIR/trajectory is a segment the checkpoint of run.h5 refers to, and no
+    temporary file is left: nothing orphaned keeps the disk full."""
+    with h5py.File(out / "run.h5", "r") as h5:
+        segs = json.loads(h5["checkpoint"].attrs["meta"])["extra"]["segments"]
+    wanted = {os.path.basename(s["file"]) for s in segs}
+    present = set(os.listdir(out / "trajectory")) if (out / "trajectory").exists() else set()
+    assert present <= wanted, present - wanted
+    assert not [p for p in os.listdir(out) if p.endswith(".tmp")]
+
+
+def assert_disk_full_line(stderr, out):
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1, stderr[:3000]
+    assert "Exception ignored" not in stderr and "Traceback" not in stderr
+    line = lines[0]
+    assert line.startswith("evmd: error: writing ") and "No space left on device" in line
+    assert "MB free" in line and "the rest of the run needs about" in line, line
+    assert f"evmd resume {out}" in line
+
+
+def test_disk_full_on_a_small_tmpfs_is_one_line_and_resumable(tmp_path):
+    """Guards issue 19 item 3 on a real full disk (a 3 MB tmpfs): the run flooded stderr with
+    h5py "Exception ignored" tracebacks and segfaulted, and an orphaned segment kept the disk
+    full so that resume crashed again. Now: one line naming the path and the space needed,
+    exit 2, no orphaned files, and `evmd resume` finishes the run once space is freed; the
+    result is bitwise the uninterrupted run."""
+    from tests.test_checkpoint import assert_bitwise, snapshot
+
+    (tmp_path / "c.toml").write_text(toml_of(FULL))
+    with mounted(tmp_path / "disk", "size=3m") as disk:
+        out = disk / "r"
+        res = subprocess.run([*EVMD, "run", tmp_path / "c.toml", "--out", out, "-q"],
+                             capture_output=True, text=True)
+        assert res.returncode == 2, res.stderr[:3000]
+        assert_disk_full_line(res.stderr, out)
+        referenced_only(out)
+        assert not RunData(out).complete
+        res = subprocess.run([*EVMD, "resume", out, "-q"], capture_output=True, text=True)
+        assert res.returncode == 2  # still full: the same clean line, nothing more orphaned
+        assert_disk_full_line(res.stderr, out)
+        referenced_only(out)
+        subprocess.run(["mount", "-o", "remount,size=64m", str(disk)], check=True)
+        res = subprocess.run([*EVMD, "resume", out, "-q", "--no-summary"],
+                             capture_output=True, text=True)
+        assert res.returncode == 0, res.stderr
+        evmd.run(FULL, tmp_path / "ref")
+        assert_bitwise(snapshot(tmp_path / "ref"), snapshot(out))
+
+
+def test_disk_full_before_a_frame_is_one_line_and_resumable(tmp_path, monkeypatch):
+    """Guards issue 19 item 3 where no tmpfs can be mounted (CI without root): the free space
+    the file system reports is made small (evmd.io.checkpoint.free_bytes), which is what a
+    full disk looks like to the check made before HDF5 writes into a trajectory segment and to
+    the message. Same assertions as on the tmpfs, in process."""
+    import evmd.io.checkpoint as ck
+
+    real = ck.free_bytes
+    cfg = {**SMALL, "run": {"duration": 1.0, "sample_interval": 0.05},
+           "output": {"trajectory_interval": 0.05, "checkpoint_interval": 0.2}}
+    (tmp_path / "c.toml").write_text(toml_of(cfg))
+    out = tmp_path / "r"
+    calls = []
+
+    def free(directory):
+        calls.append(directory)
+        return 1000 if len(calls) > 8 else real(directory)
+
+    monkeypatch.setattr(ck, "free_bytes", free)
+    res = invoke(["run", tmp_path / "c.toml", "--out", out, "-q"])
+    assert res.exit_code == 2, res.stderr
+    assert_disk_full_line(res.stderr, out)
+    referenced_only(out)
+    monkeypatch.setattr(ck, "free_bytes", real)
+    res = invoke(["resume", out, "-q", "--no-summary"])
+    assert res.exit_code == 0, res.stderr
+    assert RunData(out).complete and RunData(out).n_frames == 21
+
+
+def test_read_only_file_system_is_one_line(tmp_path):
+    """Guards issue 19 item 4: run, resume, plot and export on a read-only file system (a
+    read-only bind mount: as root a chmod'ed directory is still writable) gave tracebacks;
+    now one line each naming the path, exit 2, and nothing changed."""
+    src = tmp_path / "src"
+    src.mkdir()
+    cfg = {**SMALL, "output": {"trajectory_interval": 0.1}}
+    (tmp_path / "c.toml").write_text(toml_of(cfg))
+    evmd.run(cfg, src / "done")
+    evmd.run(cfg, src / "part")
+    with h5py.File(src / "part" / "run.h5", "r+") as h5:
+        h5.attrs["complete"] = False
+    before = {p: p.read_bytes() for p in src.rglob("*") if p.is_file()}
+    with mounted(tmp_path / "ro", "bind", src) as ro:
+        for args in (["run", tmp_path / "c.toml", "--out", ro / "new", "-q"],
+                     ["run", tmp_path / "c.toml", "--out", ro / "done", "--overwrite", "-q"],
+                     ["resume", ro / "part", "-q"], ["resume", ro / "done", "--until", 1.0],
+                     ["plot", ro / "done"], ["export", ro / "done"]):
+            res = subprocess.run([*EVMD, *map(str, args)], capture_output=True, text=True)
+            assert res.returncode == 2, (args, res.stderr)
+            line = one_error_line(_Res(res))
+            assert "read-only file system" in line.lower() and str(ro) in line, line
+    assert {p: p.read_bytes() for p in src.rglob("*") if p.is_file()} == before
+
+
+class _Res:
+    """A subprocess result seen as a CliRunner result (exit_code, stdout, stderr)."""
+
+    def __init__(self, res):
+        self.exit_code, self.stdout, self.stderr = res.returncode, res.stdout, res.stderr
+
+
+def test_run_without_overwrite_keeps_segments_of_an_earlier_run(tmp_path):
+    """Guards issue 19 item 5: `evmd run` without --overwrite deleted the trajectory segments
+    of an earlier run whose run.h5 was gone. It now refuses by name; --overwrite deletes."""
+    cfg = {**SMALL, "output": {"trajectory_interval": 0.1}}
+    (tmp_path / "c.toml").write_text(toml_of(cfg))
+    out = tmp_path / "r"
+    evmd.run(cfg, out)
+    (out / "run.h5").unlink()
+    before = {p.name: p.read_bytes() for p in (out / "trajectory").iterdir()}
+    assert before
+    one_error_line(invoke(["run", tmp_path / "c.toml", "--out", out, "-q"]),
+                   f"{out / 'trajectory'} holds", "but no run.h5", "--overwrite")
+    assert {p.name: p.read_bytes() for p in (out / "trajectory").iterdir()} == before
+    res = invoke(["run", tmp_path / "c.toml", "--out", out, "-q", "--overwrite"])
+    assert res.exit_code == 0, res.stderr
+
+
+# ----------------------------------------------------------------------------- small ones
+def write(path, data: bytes):
+    path.write_bytes(data)
+    return path
+
+
+BASE_TOML = b"[system]\nn = 40\npacking_fraction = 0.3\n[run]\nduration = 0.2\nsample_interval = 0.1\n"
+
+
+def test_non_utf8_config_is_one_line(tmp_path):
+    """Guards: a Latin-1 config gave a UnicodeDecodeError traceback."""
+    cfg = write(tmp_path / "c.toml", BASE_TOML + "# caf\u00e9\n".encode("latin-1"))
+    one_error_line(invoke(["run", cfg, "--out", tmp_path / "o", "-q"]), "is not UTF-8 text",
+                   "byte 0xe9 on line 7")
+    assert not (tmp_path / "o").exists()
+
+
+def test_utf8_bom_config_is_read(tmp_path):
+    """Guards: a config saved with a UTF-8 byte-order mark was rejected as "Invalid
+    statement"; it reads as the same config without it."""
+    with_bom = write(tmp_path / "bom.toml", b"\xef\xbb\xbf" + BASE_TOML)
+    plain = write(tmp_path / "plain.toml", BASE_TOML)
+    assert evmd.load_config(with_bom) == evmd.load_config(plain)
+
+
+def test_empty_config_warns(tmp_path):
+    """Guards: an empty TOML ran the library defaults silently."""
+    res = invoke(["config", write(tmp_path / "e.toml", b"")])
+    assert res.exit_code == 0
+    assert "evmd: warning: config file" in res.stderr and "sets nothing" in res.stderr
+
+
+def test_out_through_a_file_is_one_line(tmp_path):
+    """Guards: `--out afile/sub` gave a NotADirectoryError traceback (after the start state
+    was built)."""
+    cfg = write(tmp_path / "c.toml", BASE_TOML)
+    (tmp_path / "afile").write_text("x")
+    one_error_line(invoke(["run", cfg, "--out", tmp_path / "afile" / "sub", "-q"]),
+                   "--out = ", "is a file, not a directory")
+
+
+def test_seed_beyond_64_bits_is_refused_before_any_file(tmp_path):
+    """Guards: --seed 18446744073709551616 gave an HDF5 TypeError and left an empty
+    directory."""
+    cfg = write(tmp_path / "c.toml", BASE_TOML)
+    one_error_line(invoke(["run", cfg, "--out", tmp_path / "o", "-q", "--seed",
+                           "18446744073709551616"]), "seed = 18446744073709551616",
+                   "0 <= seed < 2**63")
+    assert not (tmp_path / "o").exists()
+    with pytest.raises(evmd.ConfigError, match="run.seed"):
+        evmd.Config.from_dict({"run": {"seed": 2**63}})
+
+
+def test_failed_run_leaves_no_empty_directory(tmp_path, monkeypatch):
+    """Guards: a run that fails before its first run.h5 (here the first write) leaves no
+    empty output directory behind."""
+    import evmd.io.runfile
+
+    def failing(path):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(evmd.io.runfile, "atomic_h5", failing)
+    one_error_line(invoke(["run", write(tmp_path / "c.toml", BASE_TOML), "--out",
+                           tmp_path / "o", "-q"]), "No space left on device")
+    assert not (tmp_path / "o").exists()
+
+
+def test_very_long_initial_path_is_one_short_line(tmp_path):
+    """Guards: a 5000-character [system] initial gave an ENAMETOOLONG traceback; the message
+    also cuts the value instead of echoing it whole."""
+    cfg = write(tmp_path / "c.toml", BASE_TOML.replace(
+        b"[system]\n", f'[system]\ninitial = "{"x" * 5000}"\n'.encode()))
+    line = one_error_line(invoke(["run", cfg, "--out", tmp_path / "o", "-q"]),
+                          "system.initial = ", "File name too long", "characters cut")
+    assert len(line) < 500
+
+
+def test_huge_value_is_cut_in_the_message():
+    """Guards: a 2-million-element value gave a 10 MB "one-line" error."""
+    with pytest.raises(evmd.ConfigError) as err:
+        evmd.Config.from_dict({"system": {"n": list(range(2_000_000))}})
+    assert len(str(err.value)) < 400 and "length 2000000" in str(err.value)
+
+
+def test_negative_progress_every_is_refused(tmp_path):
+    """Guards: `--progress-every -1` was accepted."""
+    cfg = write(tmp_path / "c.toml", BASE_TOML)
+    one_error_line(invoke(["run", cfg, "--out", tmp_path / "o", "-q", "--progress-every",
+                           "-1"]), "--progress-every = -1", "seconds >= 0")
+    assert not (tmp_path / "o").exists()
+
+
+def test_prepared_and_run_files_have_the_same_permissions(tmp_path):
+    """Guards: prepared.h5 was written 0600 (mkstemp) while run.h5 is 0644: both go through
+    evmd.io.checkpoint.atomic_h5 and get 0666 & ~umask."""
+    from evmd.jobs.prepare import prepare
+
+    cfg = {"system": {"n": 40, "packing_fraction": 0.3}}
+    old = os.umask(0o022)
+    try:
+        p = prepare(cfg, tmp_path / "p", members=1)
+        evmd.run({**cfg, "run": {"duration": 0.2, "sample_interval": 0.1}}, tmp_path / "r")
+    finally:
+        os.umask(old)
+    assert oct(p.stat().st_mode & 0o777) == oct((tmp_path / "r" / "run.h5").stat().st_mode
+                                                & 0o777) == "0o644"

@@ -9,14 +9,16 @@ JSON keeps Python ints exactly (the 128-bit PCG64 state) and floats exactly (rep
 inf as Infinity). A SHA-256 ``digest`` over meta and the array bytes is checked on reading,
 so a damaged checkpoint is refused instead of continuing from wrong numbers.
 
-``atomic_h5(path)`` writes a file as a whole: a temporary file in the same directory, closed,
-fsynced, then ``os.replace``d over ``path`` and the directory fsynced. A reader (or a run
-killed at any moment) sees either the old complete file or the new complete one.
+``atomic_h5(path)`` writes a file as a whole: built in memory, written to a temporary file in
+the same directory, fsynced, then ``os.replace``d over ``path`` and the directory fsynced. A
+reader (or a run killed at any moment) sees either the old complete file or the new complete
+one; a full disk is one OSError (ENOSPC) naming the path and the space needed.
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import hashlib
 import json
 import os
@@ -62,6 +64,101 @@ def tmp_name(path: Path) -> Path:
     return path.with_name(f"{TMP_PREFIX}{path.name}.{os.getpid()}{TMP_SUFFIX}")
 
 
+def free_bytes(directory) -> int:
+    """Bytes available to this user on the file system of ``directory``."""
+    st = os.statvfs(directory)
+    return st.f_bavail * st.f_frsize
+
+
+def disk_full(path, need: int) -> OSError:
+    """The ENOSPC error for writing ``need`` bytes to ``path``: names the path, the space
+    needed and the space free."""
+    path = Path(path)
+    try:
+        free = free_bytes(path.parent)
+    except OSError:
+        free = -1
+    return OSError(errno.ENOSPC, f"No space left on device: writing {path} needs "
+                                 f"{_mb(need)} free, {_mb(free)} free", str(path))
+
+
+def check_writable_dir(path, what: str) -> None:
+    """Refuse, before any work, an output directory that cannot be made or written: a read-only
+    file system, no permission, a path through a file, a name too long. ``what`` names the
+    parameter ("--out"). Raises OSError with a one-line message."""
+    path = Path(path)
+    try:
+        probe = path
+        while not probe.exists():  # the nearest existing ancestor
+            if probe.parent == probe:
+                break
+            probe = probe.parent
+        if not probe.is_dir():
+            raise OSError(errno.ENOTDIR, f"{what} = {path}: {probe} is a file, not a directory; "
+                                         f"allowed: a directory (or a path where one can be made)")
+        if not os.access(probe, os.W_OK | os.X_OK):
+            ro = bool(os.statvfs(probe).f_flag & os.ST_RDONLY)
+            why = "is on a read-only file system" if ro else "is not writable (permission)"
+            raise OSError(errno.EROFS if ro else errno.EACCES,
+                          f"{what} = {path}: {probe} {why}; allowed: a directory on a writable "
+                          f"file system")
+    except OSError as exc:
+        if exc.errno == errno.ENAMETOOLONG:
+            raise OSError(errno.ENAMETOOLONG, f"{what} = {str(path)[:60]}... ({len(str(path))} "
+                                              f"characters): file name too long") from None
+        raise
+
+
+def os_error_text(exc: OSError) -> str:
+    """One line for an OSError: its message and the path (once)."""
+    text = exc.strerror or str(exc)
+    name = exc.filename
+    return text if not name or str(name) in text else f"{text}: {name}"
+
+
+def _mb(n: int) -> str:
+    return "?" if n < 0 else f"{n / 1e6:.3g} MB"
+
+
+def ensure_free(path, need: int) -> None:
+    """Raise disk_full unless ``need`` bytes (plus 1 MB for the file system's metadata) are
+    free where ``path`` goes: the check before HDF5 writes into a file in place (a trajectory
+    segment), since HDF5 cannot fail cleanly in the middle of a write."""
+    path = Path(path)
+    if free_bytes(path.parent) < need + 2**20:
+        raise disk_full(path, need + 2**20)
+
+
+def write_bytes_atomically(path, data: bytes) -> None:
+    """Write ``data`` as the file ``path`` (permissions 0666 & ~umask, as any new file):
+    under a temporary name in the same directory, fsynced, renamed over ``path``, the
+    directory fsynced. On any error (disk full: ENOSPC naming the space needed) the
+    temporary file is removed and ``path`` is as it was."""
+    path = Path(path)
+    tmp = tmp_name(path)
+    try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
+        try:
+            view = memoryview(data)
+            while view:
+                try:
+                    n = os.write(fd, view)
+                except OSError as exc:
+                    if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+                        raise disk_full(path, len(data)) from None
+                    raise
+                view = view[n:]
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        os.replace(tmp, path)
+        fsync_path(path.parent)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
+        raise
+
+
 def replace_atomically(tmp: Path, path: Path) -> None:
     """fsync ``tmp``, rename it over ``path``, fsync the directory (the rename is durable)."""
     fsync_path(tmp)
@@ -72,16 +169,22 @@ def replace_atomically(tmp: Path, path: Path) -> None:
 @contextlib.contextmanager
 def atomic_h5(path):
     """``with atomic_h5(p) as h5:`` -- write a complete new HDF5 file that replaces ``p`` only
-    once it is closed and on disk; on any error the old file is left as it was."""
+    once it is complete and on disk; on any error the old file is left as it was.
+
+    The file is built in memory (HDF5's core driver, no backing store) and written with
+    write_bytes_atomically: HDF5 never writes to the disk itself, so a full disk or a
+    read-only file system is one clean OSError (HDF5 failing inside a write floods stderr
+    with ignored exceptions and can crash the process)."""
     path = Path(path)
-    tmp = tmp_name(path)
+    h5 = h5py.File(f"{path}.{os.getpid()}.{id(path)}.mem", "w", driver="core",
+                   backing_store=False)
     try:
-        with h5py.File(tmp, "w") as h5:
-            yield h5
-        replace_atomically(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+        yield h5
+        h5.flush()
+        data = h5.id.get_file_image()
+    finally:
+        h5.close()
+    write_bytes_atomically(path, data)
 
 
 def remove_stale_tmp(directory: Path, name: str) -> list[Path]:

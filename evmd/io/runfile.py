@@ -33,7 +33,7 @@ import h5py
 import numpy as np
 
 from evmd import __version__
-from evmd.config import Config, ConfigError
+from evmd.config import Config, ConfigError, short
 from evmd.io.checkpoint import (
     CheckpointError,
     atomic_h5,
@@ -108,7 +108,8 @@ class RunFile:
     holding the observables so far, a checkpoint and (with a trajectory) its H5MD index."""
 
     def __init__(self, out_dir, target: float, created: str | None = None,
-                 start_method: str = "given", start_time: float = 0.0, history=()):
+                 start_method: str = "given", start_time: float = 0.0, history=(),
+                 segments=()):
         self.dir = Path(out_dir)
         self.path = self.dir / RUN_FILE
         self.target = float(target)
@@ -116,6 +117,7 @@ class RunFile:
         self.created = created or _now()
         self.start_method = start_method
         self.history = list(history)
+        self.segments = [dict(x) for x in segments]  # those the run.h5 on disk refers to
         self.writes = 0
 
     def write(self, sim, log: ObservableLog, traj=None, running=None, complete=False):
@@ -150,6 +152,7 @@ class RunFile:
                 traj.write_h5md(h5, sim)
             if complete:
                 write_state(h5.create_group("final_state"), sim.state)
+        self.segments = segments
         if traj is not None:
             traj.drop_unreferenced()
         self.writes += 1
@@ -201,10 +204,15 @@ def read_start_state(path, member: int = 0) -> tuple[State, dict]:
     final state of a complete evmd run (member 0). Returns (state, info) with info["format"]
     and, for prepared files, the config they were made with. Raises ConfigError."""
     p = Path(path)
-    if p.is_dir():
-        p = p / ("prepared.h5" if (p / "prepared.h5").exists() else RUN_FILE)
-    where = f"system.initial = {str(path)!r}"
-    if not p.exists():
+    where = f"system.initial = {short(str(path))}"
+    try:
+        if p.is_dir():
+            p = p / ("prepared.h5" if (p / "prepared.h5").exists() else RUN_FILE)
+        exists = p.exists()
+    except OSError as exc:  # a name too long, a path through a file ...
+        raise ConfigError(f"{where} cannot be used ({exc.strerror}); allowed: the path of an "
+                          f"evmd state, prepared or run file") from None
+    if not exists:
         raise ConfigError(f"{where}: the file does not exist")
     try:
         h5 = h5py.File(p, "r")
@@ -230,7 +238,7 @@ def read_start_state(path, member: int = 0) -> tuple[State, dict]:
                 members = h5[START_KINDS[fmt]]
                 if str(int(member)) not in members:
                     raise ConfigError(f"system.member = {member!r} is not allowed; allowed: 0 <= "
-                                      f"member < {len(members)} (members in {str(path)!r})")
+                                      f"member < {len(members)} (members in {short(str(path))})")
                 group = members[str(int(member))]
             state = read_state(group)
             info = {"format": fmt, "where": f"{where} (member {member})"}

@@ -33,7 +33,7 @@ import h5py
 import numpy as np
 
 from evmd import __version__
-from evmd.io.checkpoint import fsync_path, replace_atomically
+from evmd.io.checkpoint import atomic_h5, ensure_free, fsync_path, replace_atomically
 
 TRAJ_DIR = "trajectory"
 _SEG_RE = re.compile(r"^frames-(\d{9})-(\d{9})\.h5$")
@@ -69,10 +69,13 @@ class TrajectoryWriter:
         return self.dir / (segment_name(self._first, 1) + ".partial")
 
     def __call__(self, sim):
+        # HDF5 cannot fail cleanly inside a write (a full disk floods stderr and can crash the
+        # process): check the space first, and fail with one OSError naming what is needed
         if self._h5 is None:
             self.dir.mkdir(parents=True, exist_ok=True)
             self._first = self.n_frames
             self._count = 0
+            ensure_free(self._partial_path(), 2 * (48 * self.n + 16))
             self._h5 = h5py.File(self._partial_path(), "w")
             for name in ("step", "time"):
                 self._h5.create_dataset(name, shape=(0,), maxshape=(None,),
@@ -81,6 +84,8 @@ class TrajectoryWriter:
             for name, dt in FRAME_FIELDS.items():
                 self._h5.create_dataset(name, shape=(0, self.n, 2), maxshape=(None, self.n, 2),
                                         dtype=dt, chunks=(1, self.n, 2))
+        else:
+            ensure_free(self._partial_path(), 2 * (48 * self.n + 16))
         k = self._count
         data = {"step": round(sim.time / self.interval), "time": sim.time,
                 "position": sim.positions, "image": sim.image, "velocity": sim.velocities}
@@ -119,8 +124,7 @@ class TrajectoryWriter:
                 break
             name = segment_name(a["start"], a["count"] + b["count"])
             target = self.dir / name
-            tmp = target.with_name(target.name + ".partial")
-            with h5py.File(tmp, "w") as out:
+            with atomic_h5(target) as out:  # built in memory: a full disk is one OSError
                 srcs = [h5py.File(self.dir.parent / s["file"], "r") for s in (a, b)]
                 try:
                     for key in ("step", "time", *FRAME_FIELDS):
@@ -130,7 +134,6 @@ class TrajectoryWriter:
                 finally:
                     for f in srcs:
                         f.close()
-            replace_atomically(tmp, target)
             self._obsolete += [a["file"], b["file"]]
             self.segments[-2:] = [{"file": f"{TRAJ_DIR}/{name}", "start": a["start"],
                                    "count": a["count"] + b["count"]}]
@@ -211,6 +214,13 @@ def _user():
         return "unknown"
 
 
+def is_segment_file(name: str) -> bool:
+    """A file of evmd's trajectory directory: a sealed segment, a partial one, or a merge
+    being written."""
+    return bool(_SEG_RE.match(name) or name.endswith(".partial")
+                or (name.startswith(".frames-") and name.endswith(".tmp")))
+
+
 def clean_segments(out_dir, keep) -> list[Path]:
     """Delete files under ``out_dir/trajectory`` that no checkpoint refers to (partial
     segments, segments sealed after the last checkpoint). ``keep``: the checkpoint's
@@ -221,7 +231,7 @@ def clean_segments(out_dir, keep) -> list[Path]:
     wanted = {Path(s["file"]).name for s in keep}
     gone = []
     for p in d.iterdir():
-        if p.name not in wanted and (_SEG_RE.match(p.name) or p.name.endswith(".partial")):
+        if p.name not in wanted and is_segment_file(p.name):
             p.unlink()
             gone.append(p)
     if gone:

@@ -18,8 +18,9 @@ File layout (HDF5)
                   spawn_key (JSON), packing_fraction, compression (JSON, incl. wall_seconds),
                   equilibration (JSON), version
 
-The file is written under a temporary name in the output directory and renamed into place
-(os.replace) only when every member is in it: a crash never leaves a partial prepared.h5.
+The file is written with evmd.io.checkpoint.atomic_h5 (built in memory, written under a
+temporary name in the output directory, fsynced and renamed into place only when every
+member is in it): a crash never leaves a partial prepared.h5.
 """
 
 from __future__ import annotations
@@ -27,16 +28,14 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import json
-import os
-import tempfile
 from pathlib import Path
 
-import h5py
 import numpy as np
 
 from evmd import __version__
 from evmd.config import ConfigError, as_config
 from evmd.init.packing import prepare_state
+from evmd.io.checkpoint import atomic_h5
 from evmd.io.runfile import PREPARED_FORMAT, write_state
 
 FORMAT = PREPARED_FORMAT
@@ -61,8 +60,8 @@ def prepare(config, out_dir, members: int = 1, root_seed: int | None = None,
     if isinstance(members, bool) or not isinstance(members, (int, np.integer)) or members < 1:
         raise ConfigError(f"members = {members!r} is not allowed; allowed: an integer >= 1")
     root = int(cfg.run.seed if root_seed is None else root_seed)
-    if root < 0:
-        raise ConfigError(f"root seed = {root} is not allowed; allowed: an integer >= 0")
+    if not 0 <= root < 2**63:
+        raise ConfigError(f"root seed = {root} is not allowed; allowed: an integer 0 <= seed < 2**63")
     out = Path(out_dir)
     path = out / PREPARED_FILE
     if out.exists() and not out.is_dir():
@@ -72,10 +71,8 @@ def prepare(config, out_dir, members: int = 1, root_seed: int | None = None,
                                   f"to replace it")
     created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{PREPARED_FILE}.", suffix=".tmp", dir=out)
-    os.close(fd)
     try:
-        with h5py.File(tmp, "w") as h5:
+        with atomic_h5(path) as h5:  # one atomic-write path (fsync, 0666 & ~umask) for all files
             a = h5.attrs
             a["format"] = FORMAT
             a["version"] = __version__
@@ -100,10 +97,7 @@ def prepare(config, out_dir, members: int = 1, root_seed: int | None = None,
                 h5.flush()
                 if progress is not None:
                     progress(k, info)
-        os.replace(tmp, path)
     except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
         if created and not any(out.iterdir()):
             out.rmdir()
         raise

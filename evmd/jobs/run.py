@@ -18,6 +18,7 @@ stops. See docs/robustness.md.
 from __future__ import annotations
 
 import contextlib
+import errno
 import fcntl
 import json
 import math
@@ -29,7 +30,7 @@ from pathlib import Path
 from evmd import __version__
 from evmd.config import Config, ConfigError, as_config, check_run_plan
 from evmd.interrupt import Interrupted
-from evmd.io.checkpoint import remove_stale_tmp
+from evmd.io.checkpoint import check_writable_dir, os_error_text, remove_stale_tmp
 from evmd.io.runfile import (
     RUN_FILE,
     ObservableLog,
@@ -38,7 +39,7 @@ from evmd.io.runfile import (
     RunFileError,
     read_resume_point,
 )
-from evmd.io.trajectory import TRAJ_DIR, TrajectoryWriter, clean_segments
+from evmd.io.trajectory import TRAJ_DIR, TrajectoryWriter, clean_segments, is_segment_file
 from evmd.operations.progress import ProgressReporter
 from evmd.operations.sampler import sample
 from evmd.simulation import Simulation
@@ -135,6 +136,13 @@ def _check_out_dir(out: Path, overwrite: bool):
         except RunFileError:
             pass
         raise RunExistsError(f"{out} already holds a run ({path}); {hint}")
+    traj = out / TRAJ_DIR
+    if not overwrite and traj.is_dir():  # segments of an earlier run whose run.h5 is gone
+        old = sorted(p.name for p in traj.iterdir() if is_segment_file(p.name))
+        if old:
+            raise RunExistsError(f"{traj} holds {len(old)} trajectory file(s) of an earlier run "
+                                 f"({old[0]} ...) but no run.h5; move them away or use "
+                                 f"--overwrite to delete them")
 
 
 def _clear_run(out: Path):
@@ -178,15 +186,37 @@ def _drive(sim, runfile, log, traj, quiet, progress_interval, stream, first_writ
                 raise
         runfile.write(sim, log, traj, complete=True)
     except BaseException as exc:
-        if traj is not None:
+        if traj is not None:  # no orphans: segments sealed or merged after the last run.h5
             with contextlib.suppress(OSError):
                 traj.abort()
+            with contextlib.suppress(OSError):
+                clean_segments(runfile.dir, runfile.segments)
         if isinstance(exc, OSError):
-            raise RunWriteError(f"writing {runfile.dir} failed ({exc}); run.h5 holds the last "
-                                f"checkpoint: fix the cause and continue with "
+            raise RunWriteError(f"writing {runfile.dir} failed ({os_error_text(exc)}"
+                                f"{_space_needed(exc, sim, runfile, traj)}); run.h5 holds the "
+                                f"last checkpoint: fix the cause and continue with "
                                 f"`evmd resume {runfile.dir}`") from None
         raise
     return runfile.path
+
+
+def _space_needed(exc: OSError, sim, runfile, traj) -> str:
+    """For a full disk: what the rest of the run needs (its trajectory frames from the last
+    checkpoint on, and run.h5 twice: the new file and the previous one it replaces)."""
+    if exc.errno not in (errno.ENOSPC, errno.EDQUOT):
+        return ""
+    try:
+        run_h5 = runfile.path.stat().st_size
+    except OSError:
+        run_h5 = 0
+    t_from = RunData(runfile.path).time if run_h5 else runfile.start_time
+    frames = 0
+    if traj is not None:
+        frames = (math.floor(runfile.target / traj.interval + 1e-9)
+                  - math.ceil(t_from / traj.interval - 1e-9) + 1) * (48 * sim.n + 16)
+    need = frames + 2 * max(run_h5, 1 << 20)
+    return (f"; the rest of the run needs about {need / 1e6:.3g} MB in {runfile.dir} "
+            f"(trajectory {frames / 1e6:.3g} MB, run.h5 2 x {max(run_h5, 1 << 20) / 1e6:.3g} MB)")
 
 
 def run(config, out_dir, seed: int | None = None, overwrite: bool = False,
@@ -205,10 +235,30 @@ def run(config, out_dir, seed: int | None = None, overwrite: bool = False,
     """
     cfg = as_config(config)
     check_run_plan(cfg)
+    _check_progress_interval(progress_interval)
     out = Path(out_dir)
     _check_out_dir(out, overwrite)
+    check_writable_dir(out, "--out")
     sim = Simulation(cfg, seed=seed)  # the start state, [system] initial included, is checked here
+    made = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
+    try:
+        return _run_locked(out, cfg, sim, overwrite, quiet, progress_interval, stream)
+    except BaseException:
+        if made and not (out / RUN_FILE).exists():  # nothing of the run was written: no trace
+            with contextlib.suppress(OSError):
+                (out / LOCK_FILE).unlink(missing_ok=True)
+                out.rmdir()
+        raise
+
+
+def _check_progress_interval(value):
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+        raise ConfigError(f"--progress-every = {value!r} is not allowed; allowed: a number of "
+                          f"seconds >= 0")
+
+
+def _run_locked(out, cfg, sim, overwrite, quiet, progress_interval, stream):
     with _locked(out):
         _check_out_dir(out, overwrite)  # again, now that no other process can write here
         _clear_run(out)  # only an old run's files, and only with --overwrite (or leftovers)
@@ -228,8 +278,10 @@ def resume(out_dir, until: float | None = None, quiet: bool = True,
     [time] (a longer run: run.duration is raised accordingly). The result equals, bitwise, the
     run made without interruption (see docs/robustness.md for the one exception: extending a
     finished run whose end is not a sample time)."""
+    _check_progress_interval(progress_interval)
     out = Path(out_dir)
     RunData(out)  # a clear error for a missing or foreign run, before creating the lock file
+    check_writable_dir(out, "run directory")
     with _locked(out):
         return _resume_locked(out, until, quiet, progress_interval, stream)
 
@@ -264,7 +316,7 @@ def _resume_locked(out, until, quiet, progress_interval, stream):
                                                   "target": target, "version": __version__}]
     runfile = RunFile(out, target, created=old.attrs.get("created"),
                       start_method=str(old.attrs.get("start_method", "given")),
-                      start_time=start, history=history)
+                      start_time=start, history=history, segments=extra["segments"])
     ops, log, traj = _operations(cfg, out, runfile, t_ckpt, extra, observables)
     sim = Simulation.from_checkpoint(ckpt, operations=ops, config=cfg)
     fields = set(sample(sim))  # sampling only reads the state
