@@ -23,6 +23,7 @@ from evmd.analysis.summary import format_table, sem_key, summarize
 from evmd.config import Config, ConfigError, clip, load_config, to_toml
 from evmd.interrupt import Interrupted, raise_on_signals
 from evmd.io.checkpoint import CheckpointError, os_error_text
+from evmd.io.integrity import DamagedRunError
 from evmd.io.runfile import RunData, RunFileError
 from evmd.jobs.run import RunBusyError, RunExistsError, RunWriteError
 from evmd.jobs.run import resume as resume_run
@@ -35,7 +36,7 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, rich_markup_mode=N
 
 # OSError: a read-only file system, a full disk, a path through a file, a name too long ...
 USER_ERRORS = (ConfigError, RunExistsError, RunFileError, SimulationError, RunBusyError,
-               RunWriteError, CheckpointError, OSError)
+               RunWriteError, CheckpointError, DamagedRunError, OSError)
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None):

@@ -173,7 +173,10 @@ def test_checkpoint_refused_inside_an_epoch():
 
 
 def test_damaged_checkpoint_is_refused(tmp_path):
+    """Without a previous checkpoint to fall back on (run_prev.h5 removed; the fallback is
+    tests/test_hardening.py::test_resume_falls_back_to_the_previous_checkpoint)."""
     evmd.run(with_run(DRIVEN["pair-walls"], 0.2, traj=0.0), tmp_path / "r")
+    (tmp_path / "r" / "run_prev.h5").unlink()
     with h5py.File(tmp_path / "r" / "run.h5", "r+") as h5:
         h5["checkpoint/world/pf"][3, 0] += 1e-12
     with pytest.raises(evmd.RunFileError, match="damaged"):
@@ -376,8 +379,17 @@ def test_resume_refuses_other_observables(tmp_path):
     """A run whose stored observables differ from what this evmd samples (another version)
     is refused before anything runs, instead of mixing columns."""
     evmd.run(with_run(DRIVEN["pair-walls"], 0.2, traj=0.0), tmp_path / "r")
+    from evmd.io.integrity import arrays_sha256
+
     with h5py.File(tmp_path / "r" / "run.h5", "r+") as h5:
         h5["observables/old_field"] = h5["observables/time"][()]
+        # as that version would have written it: its checksum covers its own observables
+        ckpt = read_checkpoint(h5["checkpoint"])
+        extra = ckpt.pop("extra")
+        extra["observables_sha256"] = arrays_sha256({k: v[()] for k, v in
+                                                     h5["observables"].items()})
+        del h5["checkpoint"]
+        write_checkpoint(h5.create_group("checkpoint"), ckpt, extra)
     before = (tmp_path / "r" / "run.h5").read_bytes()
     with pytest.raises(evmd.RunFileError, match="another evmd version"):
         evmd.resume(tmp_path / "r", until=0.4)

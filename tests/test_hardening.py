@@ -220,11 +220,12 @@ FULL = {"system": {"n": 2000, "packing_fraction": 0.5},
 
 
 def referenced_only(out):
-    """Every file in DIR/trajectory is a segment the checkpoint of run.h5 refers to, and no
-    temporary file is left: nothing orphaned keeps the disk full."""
-    with h5py.File(out / "run.h5", "r") as h5:
-        segs = json.loads(h5["checkpoint"].attrs["meta"])["extra"]["segments"]
-    wanted = {os.path.basename(s["file"]) for s in segs}
+    """Every file in DIR/trajectory is a segment the checkpoint of run.h5 (or of run_prev.h5,
+    the previous one) refers to, and no temporary file is left: nothing orphaned keeps the
+    disk full."""
+    from evmd.io.runfile import referenced_segments
+
+    wanted = {os.path.basename(s["file"]) for s in referenced_segments(out)}
     present = set(os.listdir(out / "trajectory")) if (out / "trajectory").exists() else set()
     assert present <= wanted, present - wanted
     assert not [p for p in os.listdir(out) if p.endswith(".tmp")]
@@ -338,6 +339,7 @@ def test_run_without_overwrite_keeps_segments_of_an_earlier_run(tmp_path):
     out = tmp_path / "r"
     evmd.run(cfg, out)
     (out / "run.h5").unlink()
+    (out / "run_prev.h5").unlink()
     before = {p.name: p.read_bytes() for p in (out / "trajectory").iterdir()}
     assert before
     one_error_line(invoke(["run", tmp_path / "c.toml", "--out", out, "-q"]),
@@ -453,3 +455,78 @@ def test_prepared_and_run_files_have_the_same_permissions(tmp_path):
         os.umask(old)
     assert oct(p.stat().st_mode & 0o777) == oct((tmp_path / "r" / "run.h5").stat().st_mode
                                                 & 0o777) == "0o644"
+
+
+# ----------------------------------------------------------------------------- items 6, 7
+def flip_bit(path, offset_in_dataset, dataset):
+    """Flip one bit of a dataset's stored bytes in place (as bit rot or a bad copy would),
+    without HDF5 noticing: the file stays readable."""
+    with h5py.File(path, "r") as h5:
+        ds = h5[dataset]
+        off = ds.id.get_offset() if ds.chunks is None else ds.id.get_chunk_info(0).byte_offset
+    with open(path, "r+b") as fh:
+        fh.seek(off + offset_in_dataset)
+        b = fh.read(1)
+        fh.seek(off + offset_in_dataset)
+        fh.write(bytes([b[0] ^ 0x10]))
+
+
+def traj_run(tmp_path, duration=1.0):
+    cfg = {**DRIVEN, "run": {"duration": duration, "sample_interval": 0.05, "seed": 11},
+           "output": {"trajectory_interval": 0.1, "checkpoint_interval": 0.3}}
+    return cfg
+
+
+def test_flipped_bit_in_observables_is_named_by_summary_resume_export(tmp_path):
+    """Guards issue 19 item 6: the checksum covered only the checkpoint; a flipped bit in
+    /observables flowed into summaries, resumes and exports. Now each names the damaged
+    part (exit 2, one line)."""
+    cfg = traj_run(tmp_path)
+    out = tmp_path / "r"
+    evmd.run(cfg, out)
+    flip_bit(out / "run.h5", 8 * 5 + 3, "observables/temperature")
+    for args in (["summary", out], ["plot", out], ["export", out]):
+        one_error_line(invoke(args), "/observables is damaged")
+    (out / "run_prev.h5").unlink()  # else resume continues from it (next test)
+    one_error_line(invoke(["resume", out, "--until", 2.0, "-q"]), "/observables is damaged")
+
+
+def test_flipped_bit_in_a_segment_is_named_by_resume_and_export(tmp_path):
+    """Guards issue 19 item 6 for trajectory segments: each sealed segment's SHA-256 is in the
+    checkpoint; resume and export verify it and name the damaged file and its frames."""
+    cfg = traj_run(tmp_path)
+    out = tmp_path / "r"
+    evmd.run(cfg, out)
+    seg = sorted((out / "trajectory").glob("frames-*.h5"))[0]
+    flip_bit(seg, 17, "position")
+    one_error_line(invoke(["export", out]), f"trajectory segment {seg} is damaged", "frames 0 to")
+    for name in ("run.h5", "run_prev.h5"):
+        with h5py.File(out / name, "r+") as h5:
+            h5.attrs["complete"] = False  # as a run in progress
+    res = invoke(["resume", out, "-q", "--no-summary"])
+    assert res.exit_code == 2 and f"trajectory segment {seg} is damaged" in res.stderr
+
+
+def test_resume_falls_back_to_the_previous_checkpoint(tmp_path):
+    """Guards issue 19 item 7: with one copy of run.h5, a truncated file meant starting over.
+    run_prev.h5 keeps the previous checkpoint; when run.h5 is damaged (here truncated),
+    `evmd resume` continues from it, says so, keeps the damaged file, and the result is
+    bitwise the uninterrupted run."""
+    from tests.test_checkpoint import assert_bitwise, snapshot
+
+    cfg = traj_run(tmp_path, duration=2.0)
+    evmd.run(cfg, tmp_path / "ref")
+    half = {**cfg, "run": {**cfg["run"], "duration": 1.0}}
+    out = tmp_path / "r"
+    evmd.run(half, out)
+    with h5py.File(out / "run_prev.h5", "r") as h5:
+        t_prev = float(h5.attrs["time"])
+    assert 0 < t_prev < 1.0  # the checkpoint before the last one (0.9)
+    data = (out / "run.h5").read_bytes()
+    (out / "run.h5").write_bytes(data[:len(data) // 2])  # truncated
+    one_error_line(invoke(["summary", out]), "truncated", "continues from the previous checkpoint")
+    res = invoke(["resume", out, "--until", 2.0, "-q", "--no-summary"])
+    assert res.exit_code == 0, res.stderr
+    assert "continuing from the previous checkpoint" in res.stderr and f"t = {t_prev:.6g}" in res.stderr
+    assert (out / "run.h5.damaged").read_bytes() == data[:len(data) // 2]
+    assert_bitwise(snapshot(tmp_path / "ref"), snapshot(out))

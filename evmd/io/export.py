@@ -23,6 +23,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from evmd.io.integrity import verify_segments
 from evmd.io.runfile import RunData, RunFileError
 from evmd.io.trajectory import Trajectory
 
@@ -55,6 +56,7 @@ def lammps_dump(run_dir, out=None, unwrapped: bool = False) -> tuple[Path, int]:
     """Write the LAMMPS dump of a run (default ``DIR/trajectory.lammpstrj``); returns
     (path, number of frames)."""
     run = RunData(run_dir)
+    verify_segments(run.path.parent, run.segments)  # no damaged frame flows into the dump
     out = Path(out) if out is not None else run.path.parent / "trajectory.lammpstrj"
     try:
         h5 = h5py.File(run.path, "r")

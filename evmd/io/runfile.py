@@ -41,6 +41,14 @@ from evmd.io.checkpoint import (
     read_checkpoint,
     write_checkpoint,
 )
+from evmd.io.integrity import (
+    PREV_FILE,
+    DamagedRunError,
+    arrays_sha256,
+    keep_previous,
+    state_arrays,
+    verify_segments,
+)
 from evmd.model.state import Box, State
 from evmd.operations.sampler import sample
 
@@ -51,6 +59,11 @@ RUN_FILE = "run.h5"
 
 class RunFileError(ValueError):
     """A file is not a readable evmd run (truncated, foreign or missing)."""
+
+
+class DamagedRunFileError(RunFileError, DamagedRunError):
+    """run.h5 (or run_prev.h5) is damaged: truncated, unreadable, or a checksum does not
+    match (`evmd resume` then continues from run_prev.h5)."""
 
 
 def _json(obj):
@@ -124,9 +137,13 @@ class RunFile:
         """Checkpoint ``sim`` (see Simulation.checkpoint for ``running``) into a new run.h5."""
         segments = traj.seal() if traj is not None else []
         ckpt = sim.checkpoint(running=running)
+        arrays = log.arrays()
         extra = {"n_samples": log.n, "n_frames": traj.n_frames if traj is not None else 0,
                  "segments": segments, "target": self.target, "start_time": self.start_time,
-                 "history": self.history}
+                 "history": self.history, "observables_sha256": arrays_sha256(arrays)}
+        final = sim.state if complete else None
+        if complete:
+            extra["final_state_sha256"] = arrays_sha256(state_arrays(final))
         with atomic_h5(self.path) as h5:
             a = h5.attrs
             a["format"] = FORMAT
@@ -145,13 +162,14 @@ class RunFile:
             a["counters"] = _json(sim.counters)
             a["wall_seconds"] = sim.wall_seconds
             obs = h5.create_group("observables")
-            for k, v in log.arrays().items():
+            for k, v in arrays.items():
                 obs.create_dataset(k, data=v)
             write_checkpoint(h5.create_group("checkpoint"), ckpt, extra)
             if traj is not None:
                 traj.write_h5md(h5, sim)
             if complete:
-                write_state(h5.create_group("final_state"), sim.state)
+                write_state(h5.create_group("final_state"), final)
+            keep_previous(self.path)  # the file replaced below becomes run_prev.h5
         self.segments = segments
         if traj is not None:
             traj.drop_unreferenced()
@@ -254,8 +272,41 @@ def read_start_state(path, member: int = 0) -> tuple[State, dict]:
 
 
 def _open_error(p, exc):
-    return RunFileError(f"{p} cannot be read as an evmd run ({exc}); the file is truncated "
-                        f"or not HDF5")
+    return DamagedRunFileError(f"{p} cannot be read as an evmd run ({exc}); the file is "
+                               f"truncated or not HDF5{_prev_hint(p)}")
+
+
+def _prev_hint(p) -> str:
+    prev = Path(p).with_name(PREV_FILE)
+    return (f" (`evmd resume {Path(p).parent}` continues from the previous checkpoint "
+            f"{prev})" if prev.exists() and Path(p).name != PREV_FILE else "")
+
+
+def _checkpoint_extra(h5, p) -> dict:
+    """The run-level values of the checkpoint's meta (segments, checksums), unverified."""
+    try:
+        meta = h5["checkpoint"].attrs["meta"]
+        return json.loads(meta.decode() if isinstance(meta, bytes) else meta).get("extra", {})
+    except (KeyError, OSError, ValueError, AttributeError) as exc:
+        raise DamagedRunFileError(f"{p}: /checkpoint is damaged ({exc}){_prev_hint(p)}") from None
+
+
+def _verify(p, part, arrays, want):
+    if want is not None and arrays_sha256(arrays) != want:
+        raise DamagedRunFileError(f"{p}: {part} is damaged (its SHA-256 does not match the "
+                                  f"checkpoint's){_prev_hint(p)}")
+
+
+def referenced_segments(run_dir) -> list[dict]:
+    """Segments run.h5 or run_prev.h5 of ``run_dir`` refer to (unreadable files: none)."""
+    out = []
+    for name in (RUN_FILE, PREV_FILE):
+        try:
+            with h5py.File(Path(run_dir) / name, "r") as h5:
+                out += list(_checkpoint_extra(h5, name).get("segments", ()))
+        except (OSError, RunFileError):
+            pass
+    return out
 
 
 class RunData:
@@ -290,12 +341,18 @@ class RunData:
                 self.observables = {k: h5["observables"][k][()] for k in h5["observables"]}
                 self.final_state = read_state(h5["final_state"]) if "final_state" in h5 else None
                 self.has_checkpoint = "checkpoint" in h5
+                extra = _checkpoint_extra(h5, p) if self.has_checkpoint else {}
+                self.segments = list(extra.get("segments", ()))
                 self.n_frames = (h5["particles/all/position/value"].shape[0]
                                  if "particles/all/position/value" in h5 else 0)
         except RunFileError:
             raise
         except (OSError, KeyError) as exc:
             raise _open_error(p, exc) from None
+        _verify(p, "/observables", self.observables, extra.get("observables_sha256"))
+        if self.final_state is not None:
+            _verify(p, "/final_state", state_arrays(self.final_state),
+                    extra.get("final_state_sha256"))
         self.path = p
         try:
             self.config = Config.from_dict(json.loads(self.attrs["config"]), stored=True)
@@ -317,12 +374,17 @@ def read_resume_point(path) -> tuple[dict, dict, RunData]:
     try:
         with h5py.File(run.path, "r") as h5:
             ckpt = read_checkpoint(h5["checkpoint"])
+    except CheckpointError as exc:
+        raise DamagedRunFileError(f"{exc}{_prev_hint(run.path)}") from None
+    except OSError as exc:
+        raise _open_error(run.path, exc) from None
+    try:
         check_layout(ckpt)  # before anything in the run directory is touched
     except CheckpointError as exc:
         raise RunFileError(str(exc)) from None
-    except OSError as exc:
-        raise _open_error(run.path, exc) from None
     n = ckpt["extra"]["n_samples"]
     if any(len(v) != n for v in run.observables.values()):
-        raise RunFileError(f"{run.path}: observables do not end at the checkpoint's sample {n}")
+        raise DamagedRunFileError(f"{run.path}: observables do not end at the checkpoint's "
+                                  f"sample {n}")
+    verify_segments(run.path.parent, ckpt["extra"].get("segments", ()))
     return ckpt, run.observables, run

@@ -34,6 +34,7 @@ import numpy as np
 
 from evmd import __version__
 from evmd.io.checkpoint import atomic_h5, ensure_free, fsync_path, replace_atomically
+from evmd.io.integrity import file_sha256
 
 TRAJ_DIR = "trajectory"
 _SEG_RE = re.compile(r"^frames-(\d{9})-(\d{9})\.h5$")
@@ -50,7 +51,8 @@ class TrajectoryWriter:
     """Operation: one frame every ``interval`` [time] into segment files under
     ``out_dir/trajectory``. ``segments`` / ``n_frames``: the sealed state to continue from."""
 
-    def __init__(self, interval: float, out_dir, segments=(), n_frames: int = 0):
+    def __init__(self, interval: float, out_dir, segments=(), n_frames: int = 0,
+                 prev_segments=()):
         self.interval = float(interval)
         self.dir = Path(out_dir) / TRAJ_DIR
         self.segments = [dict(s) for s in segments]
@@ -58,7 +60,10 @@ class TrajectoryWriter:
         self._h5 = None
         self._first = self.n_frames
         self._count = 0
-        self._obsolete = []
+        self._obsolete = []  # merged away since the last run.h5 (run_prev.h5 may need them)
+        # referenced by run_prev.h5 only: deleted once the next run.h5 replaces it
+        mine = {x["file"] for x in self.segments}
+        self._pending = [x["file"] for x in prev_segments if x["file"] not in mine]
 
     def attach(self, sim):
         self.n = sim.n
@@ -107,7 +112,7 @@ class TrajectoryWriter:
             name = segment_name(self._first, self._count)
             replace_atomically(partial, self.dir / name)
             self.segments.append({"file": f"{TRAJ_DIR}/{name}", "start": self._first,
-                                  "count": self._count})
+                                  "count": self._count, "sha256": file_sha256(self.dir / name)})
             self._merge()
         return [dict(s) for s in self.segments]
 
@@ -136,13 +141,16 @@ class TrajectoryWriter:
                         f.close()
             self._obsolete += [a["file"], b["file"]]
             self.segments[-2:] = [{"file": f"{TRAJ_DIR}/{name}", "start": a["start"],
-                                   "count": a["count"] + b["count"]}]
+                                   "count": a["count"] + b["count"],
+                                   "sha256": file_sha256(target)}]
 
     def drop_unreferenced(self):
-        """Delete merged-away segments (call once a run.h5 without them is durable)."""
-        for f in self._obsolete:
+        """Call once a new run.h5 is durable: delete the segments merged away before the
+        previous write (neither run.h5 nor run_prev.h5 refers to them any more); those
+        merged away since are kept for run_prev.h5 until the next write."""
+        for f in self._pending:
             (self.dir.parent / f).unlink(missing_ok=True)
-        self._obsolete = []
+        self._pending, self._obsolete = self._obsolete, []
 
     def abort(self):
         """Drop the unsealed segment (after an error; resume rewrites those frames)."""

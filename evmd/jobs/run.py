@@ -23,6 +23,7 @@ import fcntl
 import json
 import math
 import os
+import shutil
 import sys
 import time as _time
 from pathlib import Path
@@ -30,14 +31,22 @@ from pathlib import Path
 from evmd import __version__
 from evmd.config import Config, ConfigError, as_config, check_run_plan
 from evmd.interrupt import Interrupted
-from evmd.io.checkpoint import check_writable_dir, os_error_text, remove_stale_tmp
+from evmd.io.checkpoint import (
+    check_writable_dir,
+    os_error_text,
+    remove_stale_tmp,
+    replace_atomically,
+)
+from evmd.io.integrity import DAMAGED_SUFFIX, PREV_FILE, DamagedRunError
 from evmd.io.runfile import (
     RUN_FILE,
     ObservableLog,
     RunData,
+    DamagedRunFileError,
     RunFile,
     RunFileError,
     read_resume_point,
+    referenced_segments,
 )
 from evmd.io.trajectory import TRAJ_DIR, TrajectoryWriter, clean_segments, is_segment_file
 from evmd.operations.progress import ProgressReporter
@@ -128,6 +137,8 @@ def _check_out_dir(out: Path, overwrite: bool):
     path = out / RUN_FILE
     if out.exists() and not out.is_dir():
         raise RunExistsError(f"{out} exists and is not a directory")
+    if not path.exists() and (out / PREV_FILE).exists():
+        path = out / PREV_FILE  # run.h5 gone: its previous checkpoint is still a run
     if path.exists() and not overwrite:
         hint = "use --overwrite to replace it"
         try:
@@ -147,8 +158,9 @@ def _check_out_dir(out: Path, overwrite: bool):
 
 def _clear_run(out: Path):
     """Remove a previous run's files (only ours) from ``out``."""
-    (out / RUN_FILE).unlink(missing_ok=True)
-    remove_stale_tmp(out, RUN_FILE)
+    for name in (RUN_FILE, PREV_FILE):
+        (out / name).unlink(missing_ok=True)
+        remove_stale_tmp(out, name)
     clean_segments(out, keep=())
     with contextlib.suppress(OSError):  # left alone if it holds anything else
         (out / TRAJ_DIR).rmdir()
@@ -161,7 +173,7 @@ def _operations(cfg: Config, out: Path, runfile: RunFile, t_now: float, extra=No
     if cfg.output.trajectory_interval > 0:
         extra = extra or {}
         traj = TrajectoryWriter(cfg.output.trajectory_interval, out, extra.get("segments", ()),
-                                extra.get("n_frames", 0))
+                                extra.get("n_frames", 0), prev_segments=referenced_segments(out))
         ops.append(traj)
     trigger = CheckpointTrigger(runfile, cfg, t_now, traj)
     log = ObservableLog(cfg.run.sample_interval, arrays=observables, on_sample=[trigger])
@@ -190,7 +202,7 @@ def _drive(sim, runfile, log, traj, quiet, progress_interval, stream, first_writ
             with contextlib.suppress(OSError):
                 traj.abort()
             with contextlib.suppress(OSError):
-                clean_segments(runfile.dir, runfile.segments)
+                clean_segments(runfile.dir, referenced_segments(runfile.dir))
         if isinstance(exc, OSError):
             raise RunWriteError(f"writing {runfile.dir} failed ({os_error_text(exc)}"
                                 f"{_space_needed(exc, sim, runfile, traj)}); run.h5 holds the "
@@ -280,14 +292,46 @@ def resume(out_dir, until: float | None = None, quiet: bool = True,
     finished run whose end is not a sample time)."""
     _check_progress_interval(progress_interval)
     out = Path(out_dir)
-    RunData(out)  # a clear error for a missing or foreign run, before creating the lock file
+    try:
+        RunData(out)  # a clear error for a missing or foreign run, before creating the lock
+    except DamagedRunError:
+        if not (out / PREV_FILE).exists():
+            raise
     check_writable_dir(out, "run directory")
     with _locked(out):
         return _resume_locked(out, until, quiet, progress_interval, stream)
 
 
+def _resume_point(out: Path):
+    """read_resume_point of run.h5, or, when run.h5 is damaged (truncated, a checksum, a
+    segment it needs), of run_prev.h5: then run_prev.h5 becomes run.h5 (the damaged file is
+    kept as run.h5.damaged) and a warning says so."""
+    try:
+        return read_resume_point(out)
+    except DamagedRunError as exc:
+        prev = out / PREV_FILE
+        if not prev.exists():
+            raise
+        try:
+            ckpt, _, _ = read_resume_point(prev)
+        except (DamagedRunError, RunFileError) as exc2:
+            raise DamagedRunFileError(f"{exc}; the previous checkpoint is damaged too "
+                                      f"({exc2})") from None
+        damaged = out / (RUN_FILE + DAMAGED_SUFFIX)
+        if (out / RUN_FILE).exists():
+            os.replace(out / RUN_FILE, damaged)
+        tmp = out / f".{RUN_FILE}.{os.getpid()}.tmp"
+        shutil.copyfile(prev, tmp)  # a copy: run_prev.h5 stays as it is
+        replace_atomically(tmp, out / RUN_FILE)
+        print(f"evmd: warning: {exc}; continuing from the previous checkpoint {prev} at "
+              f"t = {float(ckpt['time']):.6g}" + (f" (the damaged file is kept as {damaged})"
+                                                   if damaged.exists() else ""),
+              file=sys.stderr)
+        return read_resume_point(out)
+
+
 def _resume_locked(out, until, quiet, progress_interval, stream):
-    ckpt, observables, old = read_resume_point(out)
+    ckpt, observables, old = _resume_point(out)
     extra = ckpt["extra"]
     cfg = Config.from_dict(json.loads(ckpt["config"]), stored=True)
     t_ckpt = float(ckpt["time"])
@@ -311,7 +355,8 @@ def _resume_locked(out, until, quiet, progress_interval, stream):
               f"extension continues it exactly but is not bitwise the run made to "
               f"{target:.12g} at once (one more epoch boundary)", file=sys.stderr)
     remove_stale_tmp(out, RUN_FILE)
-    clean_segments(out, extra["segments"])
+    remove_stale_tmp(out, PREV_FILE)
+    clean_segments(out, referenced_segments(out))  # run_prev.h5's segments are kept too
     history = list(extra.get("history", ())) + [{"resumed_at_time": t_ckpt,
                                                   "target": target, "version": __version__}]
     runfile = RunFile(out, target, created=old.attrs.get("created"),
