@@ -108,8 +108,8 @@ def derive(cfg: Config, state: State) -> Derived:
     # cell grid: cells at least as wide as the largest fluid contact distance
     fluid = state.species != INTRUDER
     r_fluid = float(state.radii[fluid].max()) if fluid.any() else float(state.radii.max())
-    w_min = max(2.0 * r_fluid, cfg.system.cell_size)
     box = state.box
+    w_min = cell_width(box, max(2.0 * r_fluid, cfg.system.cell_size), state.n)
     ncx = _cells_along(box.lx, w_min)
     ncz = _cells_along(box.lz, w_min)
     winx, winz = cell_windows(state.radii, ~fluid, box, ncx, ncz, w_min, "a periodic axis")
@@ -164,6 +164,21 @@ def _window_and_cells_needed(radii, large, width):
     return win, 2 * w + 2, what
 
 
+def cell_width(box, w_min, n):
+    """The cell width [R_s]: ``w_min`` (the contact distance, or system.cell_size), widened
+    only where that grid would hold more than memory.cell_cap(n) cells (a dilute box): cells
+    are a means of finding neighbours, and their number must follow the disks, not the area."""
+    from evmd.memory import cell_cap
+
+    cap = cell_cap(n)
+    if _cells_along(box.lx, w_min) * _cells_along(box.lz, w_min) <= cap:
+        return w_min
+    w = max(w_min, math.sqrt(box.area / cap))
+    while _cells_along(box.lx, w) * _cells_along(box.lz, w) > cap:
+        w *= 1.01
+    return w
+
+
 def _cells_along(length, w_min):
     nc = int(math.floor(length / w_min))
     # keep a margin so that cell width > contact distance even after rounding
@@ -198,6 +213,8 @@ class Simulation:
         init_seq, loop_seq = seq.spawn(2)
         if state is None:
             from evmd.init.packing import start_state  # dense states come from the packing module
+            from evmd.memory import check_memory
+            check_memory(cfg)  # a run that cannot fit is refused before anything is allocated
             state = start_state(cfg, np.random.default_rng(init_seq))
         else:
             state = state.copy()

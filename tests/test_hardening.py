@@ -10,6 +10,7 @@ import subprocess
 import sys
 
 import h5py
+import numpy as np
 import pytest
 from typer.testing import CliRunner
 
@@ -530,3 +531,86 @@ def test_resume_falls_back_to_the_previous_checkpoint(tmp_path):
     assert "continuing from the previous checkpoint" in res.stderr and f"t = {t_prev:.6g}" in res.stderr
     assert (out / "run.h5.damaged").read_bytes() == data[:len(data) // 2]
     assert_bitwise(snapshot(tmp_path / "ref"), snapshot(out))
+
+
+# ----------------------------------------------------------------------------- item 8
+def test_run_that_cannot_fit_is_refused_up_front(tmp_path):
+    """Guards issue 19 item 8: n = 100000000 allocated for 30 s and died with a MemoryError
+    traceback. The estimate (evmd.memory) refuses it by name before anything is allocated
+    and before the output directory is made."""
+    from evmd.memory import estimate_bytes
+
+    cfg = write(tmp_path / "c.toml", b"[system]\nn = 100000000\npacking_fraction = 0.3\n")
+    line = one_error_line(invoke(["run", cfg, "--out", tmp_path / "o", "-q"]),
+                          "system.n = 100000000 needs about", "GiB of memory", "available")
+    assert not (tmp_path / "o").exists()
+    need = estimate_bytes(evmd.load_config(cfg))
+    assert f"{need / 2**30:.3g} GiB" in line
+    # an ordinary run is far below the limit
+    assert estimate_bytes(evmd.Config()) < 2**30
+
+
+@pytest.mark.parametrize("eta", [0.05, 0.3, 0.6, 0.8])
+def test_cell_grid_unchanged_at_ordinary_densities(eta):
+    """Guards issue 19 item 8's constraint: the grid rule changes only oversized grids, so
+    runs at ordinary densities keep their cells (and stay bitwise what they were)."""
+    from evmd.simulation import _cells_along
+
+    cfg = {"system": {"n": 500, "packing_fraction": eta}}
+    sim = evmd.Simulation(cfg)
+    w = 2.0 * sim.radii.max()
+    assert (sim.derived.ncx, sim.derived.ncz) == (_cells_along(sim.box.lx, w),
+                                                 _cells_along(sim.box.lz, w))
+
+
+def test_dilute_box_gets_a_grid_sized_by_the_disks():
+    """Guards issue 19 item 8: memory followed the box area (packing_fraction 1e-6 with
+    n = 200 took 3.2 GB, 1e-7 failed): the grid holds at most memory.cell_cap(n) cells, in
+    the engine and in the random placement."""
+    from evmd.memory import cell_cap
+
+    for eta in (1e-6, 1e-7):
+        sim = evmd.Simulation({"system": {"n": 200, "packing_fraction": eta}})
+        assert sim.derived.ncx * sim.derived.ncz <= cell_cap(200)
+        assert sim.w.head.nbytes <= 8 * cell_cap(200)
+        assert sim.derived.cell_width_x >= 2 * sim.radii.max()
+
+
+def test_placement_does_not_depend_on_the_cell_width():
+    """The cells of the random placement only filter its exact overlap test: wider cells
+    give the same positions, bit for bit (so capping the grid changes no start state)."""
+    from evmd.init.placement import _rsa
+
+    rng_a, rng_b = np.random.default_rng(5), np.random.default_rng(5)
+    n, lx, lz = 300, 80.0, 60.0
+    radii = np.where(np.arange(n) % 2, 1.25, 1.0)
+    order = np.argsort(-radii, kind="stable").astype(np.int64)
+    out = []
+    for rng, w in ((rng_a, 2.5), (rng_b, 13.0)):
+        pos = np.zeros((n, 2))
+        assert _rsa(pos, radii, order, np.zeros(n, np.bool_), lx, lz, True, False, rng,
+                    10**6, w) == n
+        out.append(pos)
+    assert out[0].tobytes() == out[1].tobytes()
+
+
+def test_wide_cells_give_the_same_dynamics():
+    """A dilute driven run with the grid capped (cells 1.42 x wider than the contact distance)
+    against the same run with cells one contact distance wide: the same collisions, the same
+    positions to 1e-9 (cell crossings are not physical events; they only round differently)."""
+    import evmd.memory
+
+    cfg = {"system": {"n": 2000, "packing_fraction": 0.005},
+           "dynamics": {"restitution": 0.9, "friction": 1.0}, "run": {"seed": 2}}
+    capped = evmd.Simulation(cfg)
+    capped.run(until=20.0)
+    old = evmd.memory.MAX_CELLS_PER_DISK
+    evmd.memory.MAX_CELLS_PER_DISK = 10**6
+    try:
+        fine = evmd.Simulation(cfg)
+    finally:
+        evmd.memory.MAX_CELLS_PER_DISK = old
+    fine.run(until=20.0)
+    assert capped.derived.cell_width_x > 1.4 * fine.derived.cell_width_x
+    assert capped.counters["collisions"] == fine.counters["collisions"] > 20
+    np.testing.assert_allclose(capped.positions, fine.positions, rtol=0, atol=1e-9)

@@ -90,12 +90,11 @@ def intruder_position(cfg: Config, box: Box):
 
 # ----------------------------------------------------------------------------- placement
 @nb.njit(cache=True)
-def _rsa(pos, radii, order, fixed, lx, lz, px, pz, rng, max_attempts):
-    """Random sequential placement of disks in ``order`` avoiding overlaps. Particles with
-    fixed[i] keep their given position. Returns the number of placed particles."""
+def _rsa(pos, radii, order, fixed, lx, lz, px, pz, rng, max_attempts, w):
+    """Random sequential placement of disks in ``order`` avoiding overlaps, with a cell grid
+    of cells at least ``w`` >= the largest contact distance wide. Particles with fixed[i]
+    keep their given position. Returns the number of placed particles."""
     n = radii.shape[0]
-    rmax = radii.max()
-    w = 2.0 * rmax
     ncx = max(1, int(lx / w))
     ncz = max(1, int(lz / w))
     wx = lx / ncx
@@ -173,8 +172,16 @@ def random_placement(radii, box: Box, rng, fixed_positions=None, max_attempts_pe
             pos[i] = (x, z)
             fixed[i] = True
     order = np.argsort(-np.asarray(radii), kind="stable").astype(np.int64)
+    # cells one contact distance wide, but no more of them than the disks need (a dilute box
+    # must not allocate GBs of empty cells); the cells only filter the exact overlap test, so
+    # their width does not change the placement
+    from evmd.memory import cell_cap
+
+    w, cap = 2.0 * float(np.max(radii)), cell_cap(n)
+    while max(1, int(box.lx / w)) * max(1, int(box.lz / w)) > cap:
+        w = max(1.01 * w, math.sqrt(box.area / cap))
     placed = _rsa(pos, np.asarray(radii, dtype=float), order, fixed, box.lx, box.lz,
-                  box.periodic_x, box.periodic_z, rng, max_attempts_per_disk * n)
+                  box.periodic_x, box.periodic_z, rng, max_attempts_per_disk * n, w)
     if placed < n:
         raise ConfigError(
             f"system.packing_fraction = {np.pi * np.sum(np.asarray(radii) ** 2) / box.area:.4g} "
