@@ -234,65 +234,81 @@ def files_open(run_dir):
     return data
 
 
-def kill_experiment(cfg_file, out, rng, max_kills):
+def kill_experiment(cfg_file, out, rng, max_kills, max_late):
     """Launch `evmd run`, then `evmd resume` again and again, SIGKILLing each at a random
-    moment, until ``max_kills`` kills or the run is complete; then resume to the end.
-    Returns the number of kills (of processes still running)."""
-    kills = launches = stalls = 0
+    moment, until ``max_kills`` kills of which ``max_late`` came after the killed process
+    had made progress (past start-up), or the run is complete; then resume to the end.
+    Returns (kills of processes still running, late kills). Robust to slow start-up: a
+    kill before run.h5 exists leads to `evmd run` again, not to a resume of nothing, and
+    kills that keep landing before any progress lengthen the waits (nothing depends on how
+    fast the machine is; the kills stay at random moments)."""
+    kills = late = launches = stalls = 0
     scale = 1.0  # grows when kills keep landing before any progress (slow start-up under load)
-    while kills < max_kills:
+    while kills < max_kills or late < max_late:
         launches += 1
-        assert launches < 60
+        assert launches < 100
         fresh = not (out / "run.h5").exists()
         t_before = -1.0 if fresh else RunData(out).time
         args = (["run", cfg_file, "--out", out] if fresh else ["resume", out]) + ["-q",
                                                                                   "--no-summary"]
         proc = subprocess.Popen([*EVMD, *map(str, args)], stdout=subprocess.DEVNULL,
                                 stderr=subprocess.PIPE, text=True)
+        killed = False
         try:
             proc.wait(timeout=scale * rng.uniform(0.3, 3.0))
         except subprocess.TimeoutExpired:
             proc.send_signal(signal.SIGKILL)
             proc.wait()
             kills += 1
+            killed = True
         else:
             assert proc.returncode == 0, proc.stderr.read()
         proc.stderr.close()
+        progressed = False
         if (out / "run.h5").exists():
             data = files_open(out)
             if data.complete:
                 break
-            stalls = 0 if data.time > t_before else stalls + 1
-            if stalls >= 3:
-                scale, stalls = scale * 1.5, 0
-    res = cli("resume", out, "-q", "--no-summary", timeout=300)
+            progressed = data.time > t_before
+        late += killed and progressed
+        # kills landing before any progress (also before run.h5 exists: a cold numba cache
+        # or a loaded machine) lengthen the waits, so the next kills reach the event loop
+        stalls = 0 if progressed else stalls + 1
+        if stalls >= 3:
+            scale, stalls = scale * 1.5, 0
+    # every kill may have landed in start-up: then there is no run to resume yet
+    last = ["resume", out] if (out / "run.h5").exists() else ["run", cfg_file, "--out", out]
+    res = cli(*last, "-q", "--no-summary", timeout=600)
     assert res.returncode == 0, res.stderr
     assert RunData(out).complete
     leftovers = [p for p in (out / "trajectory").iterdir() if p.suffix != ".h5"]
     assert not leftovers and not list(out.glob(".run.h5.*"))
-    return kills
+    return kills, late
 
 
 def test_sigkill_at_random_moments_then_resume_is_bitwise(tmp_path):
     """>= 10 SIGKILLs of `evmd run` / `evmd resume` at random moments (checkpoints at every
     second sample, trajectory frames on, so kills land in start-up, the event loop, sampling
     and checkpoint writes); after every kill the files open and `evmd resume` goes on; the
-    final result equals the uninterrupted run bitwise. On a fast machine the run may finish
-    before 10 kills: then it is checked and the experiment repeated in a new directory."""
+    final result equals the uninterrupted run bitwise. At least 5 of the kills come after the
+    killed process made progress (so they cannot all land in a slow start-up: a cold numba
+    cache, a loaded machine). On a fast machine the run may finish before that: then it is
+    checked and the experiment repeated in a new directory."""
     cfg = with_run(DRIVEN["single-periodic-x"], 24.0, sample=0.05, traj=0.1, ckpt=0.1)
     cfg_file = tmp_path / "fault.toml"
     cfg_file.write_text(toml_text(cfg))
     evmd.run(evmd.load_config(cfg_file), tmp_path / "ref")
     reference = snapshot(tmp_path / "ref")
     rng = np.random.default_rng(20240605)
-    kills = 0
+    kills = late = 0
     for attempt in range(5):
         out = tmp_path / f"killed{attempt}"
-        kills += kill_experiment(cfg_file, out, rng, 10 - kills)
+        k, k_late = kill_experiment(cfg_file, out, rng, 10 - kills, 5 - late)
+        kills, late = kills + k, late + k_late
         assert_bitwise(reference, snapshot(out))
-        if kills >= 10:
+        if kills >= 10 and late >= 5:
             break
-    assert kills >= 10
+    assert kills >= 10 and late >= 5
 
 
 def _sigint_default():

@@ -46,7 +46,11 @@ def test_watchdog_kernel_status():
 @pytest.mark.parametrize("boundary, intruder", [("periodic", False), ("periodic-x", True)])
 def test_long_inelastic_driven_run_has_no_overlaps(boundary, intruder):
     """eps = 0.7, gamma = 1, kicks on (and an intruder pulled through the fluid): the smallest
-    relative gap at every sample stays above -1e-10 (round-off at contact is ~1e-15)."""
+    relative gap at every sample stays above -1e-10 (round-off at contact is ~1e-15), by the
+    engine's min_gap and by the independent periodic cKDTree check of test_long_runs (a disk
+    filed in the wrong cell is invisible to the engine's own, cell-based measure)."""
+    from tests.test_long_runs import OverlapCheck
+
     cfg = {"system": {"n": 2000, "packing_fraction": 0.6, "boundary": boundary,
                       "aspect_ratio": 0.5 if boundary == "periodic-x" else 1.0},
            "dynamics": {"restitution": 0.7, "friction": 1.0},
@@ -54,7 +58,11 @@ def test_long_inelastic_driven_run_has_no_overlaps(boundary, intruder):
            "run": {"seed": 4}}
     sim = Simulation(cfg)
     rec = sim.add_operation(ObservableRecorder(0.05))
+    tree = sim.add_operation(OverlapCheck(0.05))
     sim.run(until=20.0)
     a = rec.arrays()
     assert sim.counters["collisions"] > 80_000  # ~ N omega_E t / 2 = 98000
     assert a["min_gap"].min() > -1e-10
+    assert len(tree.gaps) == len(a["min_gap"]) and min(tree.gaps) > -1e-10
+    # the tree sees pairs up to 2 r_max apart; none may be closer than the engine's minimum
+    assert np.all(a["min_gap"] <= np.array(tree.gaps) + 1e-12)

@@ -12,6 +12,10 @@ Layout of run.h5
                      attrs time, lx, lz, boundary
 /h5md, /particles/   (with output.trajectory_interval > 0) H5MD trajectory, see evmd.io.trajectory
 
+DIR/run_prev.h5 is the run.h5 the last write replaced (evmd.io.integrity): `evmd resume`
+continues from it when run.h5 is damaged. The checkpoint's meta holds the SHA-256 of the
+observables, the final state and each trajectory segment; RunData verifies the first two.
+
 Why the file is only ever replaced, never modified: HDF5 files written in place can be left
 unreadable by a process killed mid-write (the library's metadata cache is in memory). So the
 observables live in memory during a run and at every checkpoint a complete new run.h5 --

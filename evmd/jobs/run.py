@@ -7,7 +7,8 @@ taken last, after every other operation has acted):
    whether to write a checkpoint: at the first sample at or after each multiple of
    output.checkpoint_interval (0: none by simulated time), and at the first sample after
    output.checkpoint_wall_seconds of wall time since the last one (0: none by wall time).
-A checkpoint is also written at the start and at the end.
+A checkpoint is also written at the start, at the end, and at the stop of the event loop that
+follows SIGINT/SIGTERM/SIGHUP/SIGUSR1/SIGUSR2/SIGXCPU (Simulation.run(graceful=True)).
 
 Checkpoints are taken only at sample times, which are stops of the event loop in any case:
 taking one adds no epoch boundary (run() rebases at every stop, which rounds), so a run with
