@@ -222,7 +222,10 @@ def _space_needed(exc: OSError, sim, runfile, traj) -> str:
         run_h5 = runfile.path.stat().st_size
     except OSError:
         run_h5 = 0
-    t_from = RunData(runfile.path).time if run_h5 else runfile.start_time
+    try:
+        t_from = RunData(runfile.path).time if run_h5 else runfile.start_time
+    except (RunFileError, DamagedRunError):
+        t_from = runfile.start_time
     frames = 0
     if traj is not None:
         frames = (math.floor(runfile.target / traj.interval + 1e-9)
