@@ -10,14 +10,17 @@ from __future__ import annotations
 
 import json
 import sys
+import warnings
 from pathlib import Path
 from typing import Optional
 
 import typer
 
 from evmd.analysis.summary import format_table, summarize
-from evmd.config import Config, ConfigError, load_config, to_toml
-from evmd.io.checkpoint import CheckpointError
+from evmd.config import Config, ConfigError, clip, load_config, to_toml
+from evmd.interrupt import Interrupted, raise_on_signals
+from evmd.io.checkpoint import CheckpointError, os_error_text
+from evmd.io.integrity import DamagedRunError
 from evmd.io.runfile import RunData, RunFileError
 from evmd.jobs.run import RunBusyError, RunExistsError, RunWriteError
 from evmd.jobs.run import resume as resume_run
@@ -29,12 +32,31 @@ from evmd.simulation import SimulationError
 app = typer.Typer(add_completion=False, no_args_is_help=True, rich_markup_mode=None,
                   help="Event-driven MD of driven granular hard disks (evmd).")
 
-USER_ERRORS = (ConfigError, RunExistsError, RunFileError, SimulationError, FileNotFoundError,
-               RunBusyError, RunWriteError, PermissionError, CheckpointError)
+# OSError: a read-only file system, a full disk, a path through a file, a name too long ...
+USER_ERRORS = (ConfigError, RunExistsError, RunFileError, SimulationError, RunBusyError,
+               RunWriteError, CheckpointError, DamagedRunError, OSError)
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    """Warnings as one line, as errors are: `evmd: warning: ...`."""
+    typer.echo(f"evmd: warning: {clip(str(message))}", err=True)
+
+
+@app.callback()
+def _cli():
+    """Event-driven MD of driven granular hard disks (evmd)."""
+    warnings.showwarning = _show_warning
+
+
+def _warn(summary: dict) -> None:
+    """The summary's warning (a large guarded fraction), once, on stderr."""
+    if summary.get("warning"):
+        typer.echo(f"evmd: warning: {summary['warning']}", err=True)
 
 
 def _fail(exc) -> None:
-    typer.echo(f"evmd: error: {exc}", err=True)
+    text = os_error_text(exc) if isinstance(exc, OSError) else str(exc)
+    typer.echo(f"evmd: error: {clip(text, 1200)}", err=True)
     raise typer.Exit(2)
 
 
@@ -93,6 +115,7 @@ def summary_cmd(run_dir: Path = typer.Argument(..., help="run directory (or run.
         s = summarize(RunData(run_dir))
     except USER_ERRORS as exc:
         _fail(exc)
+    _warn(s)
     if as_json:
         typer.echo(json.dumps(s))
     else:
@@ -161,15 +184,27 @@ def _simulate(job, run_dir, summary: bool) -> None:
     """Run ``job()`` (returns the run file), print the summary; user errors and Ctrl-C end
     with one line (the run directory then holds the last checkpoint)."""
     try:
-        path = job()
+        with raise_on_signals():  # SIGTERM & co. in start-up or writing: one line, not silence
+            path = job()
+        s = summarize(RunData(path))
+        _warn(s)
         if summary:
-            typer.echo(format_table(summarize(RunData(path))))
+            typer.echo(format_table(s))
     except USER_ERRORS as exc:
         _fail(exc)
-    except KeyboardInterrupt:
-        typer.echo(f"evmd: interrupted; {run_dir}/run.h5 holds the last checkpoint; continue "
-                   f"with `evmd resume {run_dir}`", err=True)
-        raise typer.Exit(130)
+    except KeyboardInterrupt as exc:
+        name = exc.name if isinstance(exc, Interrupted) else "SIGINT"
+        t = getattr(exc, "checkpoint_time", None)
+        if t is not None:
+            where = f"checkpoint at t = {t:.6g} written to {run_dir}/run.h5"
+        elif (Path(run_dir) / "run.h5").exists():
+            where = f"{run_dir}/run.h5 holds the last checkpoint"
+        else:
+            where = f"before the run started, nothing was written to {run_dir}"
+        then = (f"continue with `evmd resume {run_dir}`" if (Path(run_dir) / "run.h5").exists()
+                else "start it again")
+        typer.echo(f"evmd: interrupted by {name}; {where}; {then}", err=True)
+        raise typer.Exit(exc.status if isinstance(exc, Interrupted) else 130)
 
 
 @app.command("resume")
@@ -195,7 +230,13 @@ def plot_cmd(run_dir: Path = typer.Argument(..., help="run directory (or run.h5)
     """Write PNG figures of temperature, momentum and intruder motion against time."""
     from evmd.analysis.plotting import plot_run
     try:
-        for p in plot_run(run_dir, out):
+        paths = plot_run(run_dir, out)
+        if not paths:
+            run = RunData(run_dir)
+            typer.echo(f"evmd: note: {run.path} holds no samples yet ("
+                       f"{'complete' if run.complete else 'in progress or stopped'} at "
+                       f"t = {run.time:.6g} of {run.target:.6g}); no figures written", err=True)
+        for p in paths:
             typer.echo(str(p))
     except USER_ERRORS as exc:
         _fail(exc)

@@ -30,6 +30,7 @@ from evmd.config import Config, ConfigError, as_config
 from evmd.init.start import start_state
 from evmd.interrupt import InterruptGuard
 from evmd.io.checkpoint import check_layout
+from evmd.memory import check_memory
 from evmd.kernels import layout as L
 from evmd.model.calibration import driving_amplitude
 from evmd.model.eventloop import EventLoop, SimulationError
@@ -63,6 +64,7 @@ class Simulation:
         seq = seed_sequence(cfg.run.seed if seed is None else seed)
         init_seq, loop_seq, calibration_seq = seq.spawn(3)
         if state is None:
+            check_memory(cfg)  # a run that cannot fit is refused before anything is allocated
             state = start_state(cfg, np.random.default_rng(init_seq))
         else:
             state = state.copy()
@@ -264,11 +266,15 @@ class Simulation:
         self.loop.compile()
 
     def run(self, until: float | None = None, duration: float | None = None,
-            progress=None, events_per_call: int = 1 << 21):
+            progress=None, events_per_call: int = 1 << 21, graceful: bool = False):
         """Advance to time ``until`` (or by ``duration``) [time].
 
         progress: optional callable(sim, events_in_call) called at least every
         ``events_per_call`` events (for progress bars and wall-time checkpoints).
+        Ctrl-C raises evmd.interrupt.Interrupted (a KeyboardInterrupt) when the compiled loop
+        returns. graceful: also on SIGTERM, SIGHUP, SIGUSR1/2, SIGXCPU, and only at the next
+        stop (operation time or 1/gamma, all clocks agreed: ``checkpoint()`` works and adds no
+        stop); a run that reaches ``until`` returns normally. A second signal raises at once.
         """
         if (until is None) == (duration is None):
             raise ValueError("give exactly one of until= or duration=")
@@ -283,13 +289,18 @@ class Simulation:
             if target < self.time:
                 raise ValueError(f"until = {target} is before the current time {self.time}")
         self.compile()
+        # the watchdog's limit, from the config and derived values as they are now
+        self.loop.max_event_rate = self.config.run.watchdog_factor * \
+            self.derived.expected_event_rate
         report = None if progress is None else (lambda n_done: progress(self, n_done))
-        with InterruptGuard() as interrupt:  # Ctrl-C: KeyboardInterrupt between calls
+        with InterruptGuard(graceful) as interrupt:  # signals act between calls, or at stops
             self._trigger(self.time)
             while self.time < target:
                 self.loop.advance(min(target, self.next_operation_time), report, interrupt,
                                   events_per_call)
                 self._trigger(self.time)
+                if self.time < target:
+                    interrupt.check(at_stop=True)
             interrupt.check()
         return self
 

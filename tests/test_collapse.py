@@ -30,10 +30,9 @@ def test_three_collinear_disks_collapse_is_cut_off(guard):
 
 def test_watchdog_stops_with_a_clear_error():
     """If events per unit time exceed run.watchdog_factor x the estimate, run() raises instead
-    of spinning (here the limit is made absurdly small to trigger it: the loop's limit is
-    run.watchdog_factor = 1000 x an estimate of 1e-3 events per unit time)."""
+    of spinning (here the estimate is made absurdly small to trigger it)."""
     sim = Simulation({"system": {"n": 500, "packing_fraction": 0.3}, "driving": {"kind": "none"}})
-    sim.loop.max_event_rate = sim.config.run.watchdog_factor * 1e-3
+    sim.derived.expected_event_rate = 1e-3
     with pytest.raises(SimulationError, match="watchdog"):
         sim.run(duration=2000.0)  # ~600 events per unit time: trips after two 1e5-event windows
 
@@ -47,7 +46,11 @@ def test_watchdog_kernel_status():
 @pytest.mark.parametrize("boundary, intruder", [("periodic", False), ("periodic-x", True)])
 def test_long_inelastic_driven_run_has_no_overlaps(boundary, intruder):
     """eps = 0.7, gamma = 1, kicks on (and an intruder pulled through the fluid): the smallest
-    relative gap at every sample stays above -1e-10 (round-off at contact is ~1e-15)."""
+    relative gap at every sample stays above -1e-10 (round-off at contact is ~1e-15), by the
+    engine's min_gap and by the independent periodic cKDTree check of test_long_runs (a disk
+    filed in the wrong cell is invisible to the engine's own, cell-based measure)."""
+    from tests.test_long_runs import OverlapCheck
+
     cfg = {"system": {"n": 2000, "packing_fraction": 0.6, "boundary": boundary,
                       "aspect_ratio": 0.5 if boundary == "periodic-x" else 1.0},
            "dynamics": {"restitution": 0.7, "friction": 1.0},
@@ -55,7 +58,11 @@ def test_long_inelastic_driven_run_has_no_overlaps(boundary, intruder):
            "run": {"seed": 4}}
     sim = Simulation(cfg)
     rec = sim.add_operation(ObservableRecorder(0.05))
+    tree = sim.add_operation(OverlapCheck(0.05))
     sim.run(until=20.0)
     a = rec.arrays()
     assert sim.counters["collisions"] > 80_000  # ~ N omega_E t / 2 = 98000
     assert a["min_gap"].min() > -1e-10
+    assert len(tree.gaps) == len(a["min_gap"]) and min(tree.gaps) > -1e-10
+    # the tree sees pairs up to 2 r_max apart; none may be closer than the engine's minimum
+    assert np.all(a["min_gap"] <= np.array(tree.gaps) + 1e-12)

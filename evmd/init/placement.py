@@ -13,6 +13,7 @@ import math
 import numpy as np
 
 from evmd.config import Config, ConfigError
+from evmd.memory import cell_cap
 from evmd.kernels.placement import random_sequential_placement
 from evmd.model.state import BIG, INTRUDER, SMALL, Box, State
 
@@ -102,8 +103,13 @@ def random_placement(radii, box: Box, rng, fixed_positions=None, max_attempts_pe
             pos[i] = (x, z)
             fixed[i] = True
     order = np.argsort(-np.asarray(radii), kind="stable").astype(np.int64)
+    # cells one contact distance wide, but no more of them than the disks need (a dilute box
+    # must not allocate GBs of empty cells); the cells only filter the exact overlap test, so
+    # their width does not change the placement
     radii = np.asarray(radii, dtype=float)
-    w = 2.0 * radii.max()
+    w, cap = 2.0 * float(np.max(radii)), cell_cap(n)
+    while max(1, int(box.lx / w)) * max(1, int(box.lz / w)) > cap:
+        w = max(1.01 * w, math.sqrt(box.area / cap))
     ncx = max(1, int(box.lx / w))
     ncz = max(1, int(box.lz / w))
     head = np.full(ncx * ncz, -1, dtype=np.int64)

@@ -55,6 +55,7 @@ import h5py
 import numpy as np
 
 from evmd.config import ConfigError
+from evmd.io.integrity import verify_segments
 from evmd.io.runfile import RunData, RunFileError
 from evmd.io.trajectory import Trajectory
 
@@ -123,6 +124,7 @@ class _Export:
 
     def __init__(self, run_dir, dt, suffix, out):
         self.run = RunData(run_dir)
+        verify_segments(self.run.path.parent, self.run.segments)  # no damaged frame exported
         self.dt = None if dt is None else _check_dt(dt)
         self.out = Path(out) if out is not None else self.run.path.parent / suffix
         try:

@@ -14,6 +14,10 @@ Layout of run.h5
                      attrs time, lx, lz, boundary
 /particles/all/      (with output.trajectory_interval > 0) H5MD trajectory, see evmd.io.trajectory
 
+DIR/run_prev.h5 is the run.h5 the last write replaced (evmd.io.integrity): `evmd resume`
+continues from it when run.h5 is damaged. The checkpoint's meta holds the SHA-256 of the
+observables, the final state and each trajectory segment; RunData verifies the first two.
+
 Why the file is only ever replaced, never modified: HDF5 files written in place can be left
 unreadable by a process killed mid-write (the library's metadata cache is in memory). So the
 observables live in memory during a run and at every checkpoint a complete new run.h5 --
@@ -45,12 +49,25 @@ from evmd.io.checkpoint import (
 )
 from evmd.io.h5md import read_observables, write_metadata, write_observables
 from evmd.io.states import RUN_FILE, RUN_FORMAT, read_state, write_state
+from evmd.io.integrity import (
+    PREV_FILE,
+    DamagedRunError,
+    arrays_sha256,
+    keep_previous,
+    state_arrays,
+    verify_segments,
+)
 
 FORMAT = RUN_FORMAT
 
 
 class RunFileError(ValueError):
     """A file is not a readable evmd run (truncated, foreign or missing)."""
+
+
+class DamagedRunFileError(RunFileError, DamagedRunError):
+    """run.h5 (or run_prev.h5) is damaged: truncated, unreadable, or a checksum does not
+    match (`evmd resume` then continues from run_prev.h5)."""
 
 
 def _json(obj):
@@ -66,7 +83,8 @@ class RunFile:
     holding the observables so far, a checkpoint and (with a trajectory) its H5MD index."""
 
     def __init__(self, out_dir, target: float, created: str | None = None,
-                 start_method: str = "given", start_time: float = 0.0, history=()):
+                 start_method: str = "given", start_time: float = 0.0, history=(),
+                 segments=()):
         self.dir = Path(out_dir)
         self.path = self.dir / RUN_FILE
         self.target = float(target)
@@ -74,15 +92,20 @@ class RunFile:
         self.created = created or _now()
         self.start_method = start_method
         self.history = list(history)
+        self.segments = [dict(x) for x in segments]  # those the run.h5 on disk refers to
         self.writes = 0
 
     def write(self, sim, sampler, traj=None, running=None, complete=False):
         """Checkpoint ``sim`` (see Simulation.checkpoint for ``running``) into a new run.h5."""
         segments = traj.seal() if traj is not None else []
         ckpt = sim.checkpoint(running=running)
+        arrays = sampler.arrays()
         extra = {"n_samples": sampler.n, "n_frames": traj.n_frames if traj is not None else 0,
                  "segments": segments, "target": self.target, "start_time": self.start_time,
-                 "history": self.history}
+                 "history": self.history, "observables_sha256": arrays_sha256(arrays)}
+        final = sim.state if complete else None
+        if complete:
+            extra["final_state_sha256"] = arrays_sha256(state_arrays(final))
         with atomic_h5(self.path) as h5:
             a = h5.attrs
             a["format"] = FORMAT
@@ -101,13 +124,14 @@ class RunFile:
             a["counters"] = _json(sim.counters)
             a["wall_seconds"] = sim.wall_seconds
             write_metadata(h5)
-            write_observables(h5.create_group("observables"), sampler.arrays(),
-                              sampler.interval)
+            write_observables(h5.create_group("observables"), arrays, sampler.interval)
             write_checkpoint(h5.create_group("checkpoint"), ckpt, extra)
             if traj is not None:
                 traj.write_h5md(h5, sim)
             if complete:
-                write_state(h5.create_group("final_state"), sim.state)
+                write_state(h5.create_group("final_state"), final)
+            keep_previous(self.path)  # the file replaced below becomes run_prev.h5
+        self.segments = segments
         if traj is not None:
             traj.drop_unreferenced()
         self.writes += 1
@@ -120,8 +144,41 @@ def run_path(path) -> Path:
 
 
 def _open_error(p, exc):
-    return RunFileError(f"{p} cannot be read as an evmd run ({exc}); the file is truncated "
-                        f"or not HDF5")
+    return DamagedRunFileError(f"{p} cannot be read as an evmd run ({exc}); the file is "
+                               f"truncated or not HDF5{_prev_hint(p)}")
+
+
+def _prev_hint(p) -> str:
+    prev = Path(p).with_name(PREV_FILE)
+    return (f" (`evmd resume {Path(p).parent}` continues from the previous checkpoint "
+            f"{prev})" if prev.exists() and Path(p).name != PREV_FILE else "")
+
+
+def _checkpoint_extra(h5, p) -> dict:
+    """The run-level values of the checkpoint's meta (segments, checksums), unverified."""
+    try:
+        meta = h5["checkpoint"].attrs["meta"]
+        return json.loads(meta.decode() if isinstance(meta, bytes) else meta).get("extra", {})
+    except (KeyError, OSError, ValueError, AttributeError) as exc:
+        raise DamagedRunFileError(f"{p}: /checkpoint is damaged ({exc}){_prev_hint(p)}") from None
+
+
+def _verify(p, part, arrays, want):
+    if want is not None and arrays_sha256(arrays) != want:
+        raise DamagedRunFileError(f"{p}: {part} is damaged (its SHA-256 does not match the "
+                                  f"checkpoint's){_prev_hint(p)}")
+
+
+def referenced_segments(run_dir) -> list[dict]:
+    """Segments run.h5 or run_prev.h5 of ``run_dir`` refer to (unreadable files: none)."""
+    out = []
+    for name in (RUN_FILE, PREV_FILE):
+        try:
+            with h5py.File(Path(run_dir) / name, "r") as h5:
+                out += list(_checkpoint_extra(h5, name).get("segments", ()))
+        except (OSError, RunFileError):
+            pass
+    return out
 
 
 class RunData:
@@ -156,12 +213,18 @@ class RunData:
                 self.observables = read_observables(h5["observables"])
                 self.final_state = read_state(h5["final_state"]) if "final_state" in h5 else None
                 self.has_checkpoint = "checkpoint" in h5
+                extra = _checkpoint_extra(h5, p) if self.has_checkpoint else {}
+                self.segments = list(extra.get("segments", ()))
                 self.n_frames = (h5["particles/all/position/value"].shape[0]
                                  if "particles/all/position/value" in h5 else 0)
         except RunFileError:
             raise
         except (OSError, KeyError) as exc:
             raise _open_error(p, exc) from None
+        _verify(p, "/observables", self.observables, extra.get("observables_sha256"))
+        if self.final_state is not None:
+            _verify(p, "/final_state", state_arrays(self.final_state),
+                    extra.get("final_state_sha256"))
         self.path = p
         try:
             self.config = Config.from_dict(json.loads(self.attrs["config"]), stored=True)
@@ -183,12 +246,17 @@ def read_resume_point(path) -> tuple[dict, dict, RunData]:
     try:
         with h5py.File(run.path, "r") as h5:
             ckpt = read_checkpoint(h5["checkpoint"])
+    except CheckpointError as exc:
+        raise DamagedRunFileError(f"{exc}{_prev_hint(run.path)}") from None
+    except OSError as exc:
+        raise _open_error(run.path, exc) from None
+    try:
         check_layout(ckpt)  # before anything in the run directory is touched
     except CheckpointError as exc:
         raise RunFileError(str(exc)) from None
-    except OSError as exc:
-        raise _open_error(run.path, exc) from None
     n = ckpt["extra"]["n_samples"]
     if any(len(v) != n for v in run.observables.values()):
-        raise RunFileError(f"{run.path}: observables do not end at the checkpoint's sample {n}")
+        raise DamagedRunFileError(f"{run.path}: observables do not end at the checkpoint's "
+                                  f"sample {n}")
+    verify_segments(run.path.parent, ckpt["extra"].get("segments", ()))
     return ckpt, run.observables, run

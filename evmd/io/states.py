@@ -16,7 +16,7 @@ from pathlib import Path
 import h5py
 
 from evmd import __version__
-from evmd.config import ConfigError
+from evmd.config import ConfigError, short
 from evmd.io.checkpoint import atomic_h5
 from evmd.model.state import Box, State
 
@@ -65,10 +65,15 @@ def read_start_state(path, member: int = 0) -> tuple[State, dict]:
     final state of a complete evmd run (member 0). Returns (state, info) with info["format"]
     and, for prepared files, the config they were made with. Raises ConfigError."""
     p = Path(path)
-    if p.is_dir():
-        p = p / ("prepared.h5" if (p / "prepared.h5").exists() else RUN_FILE)
-    where = f"system.initial = {str(path)!r}"
-    if not p.exists():
+    where = f"system.initial = {short(str(path))}"
+    try:
+        if p.is_dir():
+            p = p / ("prepared.h5" if (p / "prepared.h5").exists() else RUN_FILE)
+        exists = p.exists()
+    except OSError as exc:  # a name too long, a path through a file ...
+        raise ConfigError(f"{where} cannot be used ({exc.strerror}); allowed: the path of an "
+                          f"evmd state, prepared or run file") from None
+    if not exists:
         raise ConfigError(f"{where}: the file does not exist")
     try:
         h5 = h5py.File(p, "r")
@@ -94,7 +99,7 @@ def read_start_state(path, member: int = 0) -> tuple[State, dict]:
                 members = h5[START_KINDS[fmt]]
                 if str(int(member)) not in members:
                     raise ConfigError(f"system.member = {member!r} is not allowed; allowed: 0 <= "
-                                      f"member < {len(members)} (members in {str(path)!r})")
+                                      f"member < {len(members)} (members in {short(str(path))})")
                 group = members[str(int(member))]
             state = read_state(group)
             info = {"format": fmt, "where": f"{where} (member {member})"}

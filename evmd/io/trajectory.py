@@ -34,8 +34,9 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from evmd.io.checkpoint import fsync_path, replace_atomically
+from evmd.io.checkpoint import atomic_h5, ensure_free, fsync_path, replace_atomically
 from evmd.io.h5md import LENGTH, MASS, VELOCITY, fixed_strings, set_unit
+from evmd.io.integrity import file_sha256
 from evmd.operations.sampler import frame
 
 TRAJ_DIR = "trajectory"
@@ -53,7 +54,8 @@ class TrajectoryWriter:
     """Operation: one frame every ``interval`` [time] into segment files under
     ``out_dir/trajectory``. ``segments`` / ``n_frames``: the sealed state to continue from."""
 
-    def __init__(self, interval: float, out_dir, segments=(), n_frames: int = 0):
+    def __init__(self, interval: float, out_dir, segments=(), n_frames: int = 0,
+                 prev_segments=()):
         self.interval = float(interval)
         self.dir = Path(out_dir) / TRAJ_DIR
         self.segments = [dict(s) for s in segments]
@@ -61,7 +63,10 @@ class TrajectoryWriter:
         self._h5 = None
         self._first = self.n_frames
         self._count = 0
-        self._obsolete = []
+        self._obsolete = []  # merged away since the last run.h5 (run_prev.h5 may need them)
+        # referenced by run_prev.h5 only: deleted once the next run.h5 replaces it
+        mine = {x["file"] for x in self.segments}
+        self._pending = [x["file"] for x in prev_segments if x["file"] not in mine]
 
     def attach(self, sim):
         self.n = sim.n
@@ -72,10 +77,13 @@ class TrajectoryWriter:
         return self.dir / (segment_name(self._first, 1) + ".partial")
 
     def __call__(self, sim):
+        # HDF5 cannot fail cleanly inside a write (a full disk floods stderr and can crash the
+        # process): check the space first, and fail with one OSError naming what is needed
         if self._h5 is None:
             self.dir.mkdir(parents=True, exist_ok=True)
             self._first = self.n_frames
             self._count = 0
+            ensure_free(self._partial_path(), 2 * (48 * self.n + 16))
             self._h5 = h5py.File(self._partial_path(), "w")
             for name in ("step", "time"):
                 self._h5.create_dataset(name, shape=(0,), maxshape=(None,),
@@ -84,6 +92,8 @@ class TrajectoryWriter:
             for name, dt in FRAME_FIELDS.items():
                 self._h5.create_dataset(name, shape=(0, self.n, 2), maxshape=(None, self.n, 2),
                                         dtype=dt, chunks=(1, self.n, 2))
+        else:
+            ensure_free(self._partial_path(), 2 * (48 * self.n + 16))
         k = self._count
         fr = frame(sim)
         data = {"step": round(fr["time"] / self.interval), "time": fr["time"],
@@ -106,7 +116,7 @@ class TrajectoryWriter:
             name = segment_name(self._first, self._count)
             replace_atomically(partial, self.dir / name)
             self.segments.append({"file": f"{TRAJ_DIR}/{name}", "start": self._first,
-                                  "count": self._count})
+                                  "count": self._count, "sha256": file_sha256(self.dir / name)})
             self._merge()
         return [dict(s) for s in self.segments]
 
@@ -123,8 +133,7 @@ class TrajectoryWriter:
                 break
             name = segment_name(a["start"], a["count"] + b["count"])
             target = self.dir / name
-            tmp = target.with_name(target.name + ".partial")
-            with h5py.File(tmp, "w") as out:
+            with atomic_h5(target) as out:  # built in memory: a full disk is one OSError
                 srcs = [h5py.File(self.dir.parent / s["file"], "r") for s in (a, b)]
                 try:
                     for key in ("step", "time", *FRAME_FIELDS):
@@ -134,16 +143,18 @@ class TrajectoryWriter:
                 finally:
                     for f in srcs:
                         f.close()
-            replace_atomically(tmp, target)
             self._obsolete += [a["file"], b["file"]]
             self.segments[-2:] = [{"file": f"{TRAJ_DIR}/{name}", "start": a["start"],
-                                   "count": a["count"] + b["count"]}]
+                                   "count": a["count"] + b["count"],
+                                   "sha256": file_sha256(target)}]
 
     def drop_unreferenced(self):
-        """Delete merged-away segments (call once a run.h5 without them is durable)."""
-        for f in self._obsolete:
+        """Call once a new run.h5 is durable: delete the segments merged away before the
+        previous write (neither run.h5 nor run_prev.h5 refers to them any more); those
+        merged away since are kept for run_prev.h5 until the next write."""
+        for f in self._pending:
             (self.dir.parent / f).unlink(missing_ok=True)
-        self._obsolete = []
+        self._pending, self._obsolete = self._obsolete, []
 
     def abort(self):
         """Drop the unsealed segment (after an error; resume rewrites those frames)."""
@@ -203,6 +214,13 @@ def _virtual(parent, path, src_name, segments, n_frames, tail, dtype):
     return parent.create_virtual_dataset(path, layout, fillvalue=fill)
 
 
+def is_segment_file(name: str) -> bool:
+    """A file of evmd's trajectory directory: a sealed segment, a partial one, or a merge
+    being written."""
+    return bool(_SEG_RE.match(name) or name.endswith(".partial")
+                or (name.startswith(".frames-") and name.endswith(".tmp")))
+
+
 def clean_segments(out_dir, keep) -> list[Path]:
     """Delete files under ``out_dir/trajectory`` that no checkpoint refers to (partial
     segments, segments sealed after the last checkpoint). ``keep``: the checkpoint's
@@ -213,7 +231,7 @@ def clean_segments(out_dir, keep) -> list[Path]:
     wanted = {Path(s["file"]).name for s in keep}
     gone = []
     for p in d.iterdir():
-        if p.name not in wanted and (_SEG_RE.match(p.name) or p.name.endswith(".partial")):
+        if p.name not in wanted and is_segment_file(p.name):
             p.unlink()
             gone.append(p)
     if gone:

@@ -92,8 +92,9 @@ class EventLoop:
         end every particle is at t_stop with its true velocity.
 
         progress: optional callable(events_in_call) after every return of the kernel (at
-        least every ``events_per_call`` events); interrupt: optional object whose
-        ``check()`` is called there too (it may raise KeyboardInterrupt).
+        least every ``events_per_call`` events); interrupt: optional InterruptGuard whose
+        ``check()`` is called there too, and ``check(at_stop=True)`` at every epoch end before
+        t_stop (it may raise KeyboardInterrupt; evmd.interrupt).
         Raises SimulationError on a watchdog stop or a non-finite event time.
         """
         gamma = self.params.gamma
@@ -124,6 +125,8 @@ class EventLoop:
                 assert status == ST_BUDGET
             engine.rebase(self.world, self.params, s_end)
             self.time = t_end
+            if interrupt is not None and self.time < t_stop:  # a stop inside: synchronised
+                interrupt.check(at_stop=True)
 
     def state(self) -> State:
         """Copy of the current state (valid when synchronised)."""

@@ -22,6 +22,7 @@ from evmd.kernels import calendar
 from evmd.kernels import layout as L
 from evmd.kernels.dynamics import s_of_t
 from evmd.kernels.layout import Params, World
+from evmd.memory import cell_cap
 from evmd.model import theory
 from evmd.model.eventloop import EventLoop
 from evmd.model.state import INTRUDER, State
@@ -116,8 +117,8 @@ def derive(cfg: Config, state: State) -> Derived:
     # cell grid: cells at least as wide as the largest fluid contact distance
     fluid = state.species != INTRUDER
     r_fluid = float(state.radii[fluid].max()) if fluid.any() else float(state.radii.max())
-    w_min = max(2.0 * r_fluid, cfg.system.cell_size)
     box = state.box
+    w_min = cell_width(box, max(2.0 * r_fluid, cfg.system.cell_size), state.n)
     ncx = cells_along(box.lx, w_min)
     ncz = cells_along(box.lz, w_min)
     winx, winz = cell_windows(state.radii, ~fluid, box, ncx, ncz, w_min, "a periodic axis")
@@ -133,6 +134,19 @@ def derive(cfg: Config, state: State) -> Derived:
 
 
 # ----------------------------------------------------------------------------- cell grid
+def cell_width(box, w_min, n):
+    """The cell width [R_s]: ``w_min`` (the contact distance, or system.cell_size), widened
+    only where that grid would hold more than memory.cell_cap(n) cells (a dilute box): cells
+    are a means of finding neighbours, and their number must follow the disks, not the area."""
+    cap = cell_cap(n)
+    if cells_along(box.lx, w_min) * cells_along(box.lz, w_min) <= cap:
+        return w_min
+    w = max(w_min, math.sqrt(box.area / cap))
+    while cells_along(box.lx, w) * cells_along(box.lz, w) > cap:
+        w *= 1.01
+    return w
+
+
 def cells_along(length, w_min):
     """Cells along an axis of ``length`` [R_s], each at least ``w_min`` [R_s] wide."""
     nc = int(math.floor(length / w_min))
@@ -300,10 +314,24 @@ def build_engine(cfg: Config, der: Derived, state: State, rng) -> tuple[World, P
 
 
 def watchdog_hint(cfg: Config) -> str:
-    """What the watchdog's error says after "near t = ...": the limit and what to change."""
+    """What the watchdog's error says after "near t = ...": the limit and what to change,
+    given the guard already in use."""
     return (f" (run.watchdog_factor = {cfg.run.watchdog_factor} x the Enskog estimate); this "
-            f"is inelastic collapse or a jammed state; use dynamics.collapse_guard = \"tc\" "
-            f"or a larger dynamics.tc_time")
+            f"is inelastic collapse or a jammed state; {_watchdog_advice(cfg)}")
+
+
+def _watchdog_advice(cfg) -> str:
+    d = cfg.dynamics
+    if d.restitution == 1.0 and d.wall_restitution == 1.0:
+        return (f"elastic collisions need no guard: lower system.packing_fraction (now "
+                f"{cfg.system.packing_fraction:g}) or raise run.watchdog_factor")
+    if d.collapse_guard == "none":
+        return 'use dynamics.collapse_guard = "tc"'
+    if d.collapse_guard == "velocity":
+        return (f'use dynamics.collapse_guard = "both" or a larger dynamics.guard_velocity '
+                f"(now {d.guard_velocity:g})")
+    return (f'dynamics.collapse_guard = "{d.collapse_guard}" is on: use a larger '
+            f"dynamics.tc_time (now {d.tc_time:g}) or raise run.watchdog_factor")
 
 
 def build_loop(cfg: Config, state: State, seq: np.random.SeedSequence,
@@ -343,8 +371,9 @@ def seed_sequence(seed) -> np.random.SeedSequence:
     """SeedSequence from an int >= 0 or a SeedSequence (ensemble member)."""
     if isinstance(seed, np.random.SeedSequence):
         return seed
-    if isinstance(seed, (bool, float)) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ConfigError(f"seed = {seed!r} is not allowed; allowed: an integer >= 0")
+    if (isinstance(seed, (bool, float)) or not isinstance(seed, (int, np.integer)) or seed < 0
+            or seed >= 2**63):
+        raise ConfigError(f"seed = {seed!r} is not allowed; allowed: an integer 0 <= seed < 2**63")
     return np.random.SeedSequence(int(seed))
 
 
