@@ -306,19 +306,20 @@ def fig4(records, out_dir, inset: dict | None = None, f_max: float | None = None
     ax.axhline(0.25, color="0.5", lw=0.6, ls="--", label="free: 1/(m_0 gamma)")
     ax.set(yscale="log", xlabel="packing fraction eta", ylabel="mobility mu [time/m_s]",
            title="mobility of the linear regime")
-    ax.legend(fontsize=8, loc="lower left")
-    csvs = []
+    ax.legend(fontsize=8, loc="upper right")  # mobility falls with eta: upper right and
+    csvs = []                                   # lower left are free
     if inset is not None:
-        ins = ax.inset_axes([0.62, 0.55, 0.35, 0.4])
         t = np.asarray(inset["time"])
-        ins.plot(t, np.asarray(inset["intruder_x"]) - inset["intruder_x"][0], lw=0.8,
-                 label="x - x(0)")
-        ins2 = ins.twinx()
-        ins2.plot(t, inset["intruder_vx"], lw=0.5, color="C1", label="v_x")
-        ins.set_xlabel("t", fontsize=7)
-        ins.tick_params(labelsize=6)
-        ins2.tick_params(labelsize=6)
-        ins.set_title("intruder x (blue), v_x (orange)", fontsize=7)
+        ins_x = ax.inset_axes([0.1, 0.3, 0.38, 0.17])
+        ins_v = ax.inset_axes([0.1, 0.08, 0.38, 0.17], sharex=ins_x)
+        ins_x.plot(t, np.asarray(inset["intruder_x"]) - inset["intruder_x"][0], lw=0.8)
+        ins_v.plot(t, inset["intruder_vx"], lw=0.5, color="C1")
+        ins_x.set_ylabel("x - x(0)", fontsize=6)
+        ins_v.set_ylabel("v_x", fontsize=6)
+        ins_v.set_xlabel("t", fontsize=6)
+        ins_x.set_title("inset: the intruder's x and v_x", fontsize=7)
+        for a in (ins_x, ins_v):
+            a.tick_params(labelsize=6)
         csvs.append(_write_csv(out / f"{stem}_inset.csv", ("time", "intruder_x", "intruder_vx"),
                                zip(t, inset["intruder_x"], inset["intruder_vx"])))
     png = _save(fig, out / f"{stem}.png")
