@@ -299,7 +299,7 @@ def test_collect_equals_ensemble_means_of_member_summaries(tmp_path, client):
 
 
 def test_prepared_set_member_k_starts_from_state_k(tmp_path, client):
-    from evmd.io.runfile import write_states
+    from evmd.io.states import write_states
     states = [evmd.Simulation(TINY, seed=s).state for s in range(3)]
     path = write_states(tmp_path / "states.h5", states)
     camp = Campaign(tmp_path / "c", TINY, grid={"dynamics.restitution": [0.9]}, members=3,

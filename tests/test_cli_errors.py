@@ -11,8 +11,8 @@ from typer.testing import CliRunner
 
 from evmd import Config
 from evmd.cli import app
-from evmd.init.packing import start_state
-from evmd.io.runfile import write_states
+from evmd.init.start import start_state
+from evmd.io.states import write_states
 from evmd.model.state import State
 
 SMALL = {"system": {"n": 40, "packing_fraction": 0.3}, "run": {"duration": 0.2,
@@ -315,4 +315,4 @@ def test_write_failure_is_one_message_and_resumable(tmp_path, finished_run, monk
     res = invoke(["resume", out, "--no-summary", "-q"])
     assert res.exit_code == 0, res.stderr
     with h5py.File(out / "run.h5", "r") as h5:
-        assert h5.attrs["complete"] and len(h5["observables/time"]) == 7
+        assert h5.attrs["complete"] and len(h5["observables/temperature/time"]) == 7

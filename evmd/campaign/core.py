@@ -264,7 +264,7 @@ def prepared_identity(path) -> tuple[str, int, int]:
     move to another path or machine."""
     import h5py
 
-    from evmd.io.runfile import PREPARED_FORMAT, START_KINDS, STATE_FORMAT
+    from evmd.io.states import PREPARED_FORMAT, START_KINDS, STATE_FORMAT
 
     p = prepared_file(path)
     if not p.exists():

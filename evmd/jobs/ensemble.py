@@ -22,7 +22,7 @@ from evmd.analysis.statistics import ensemble_mean
 from evmd.analysis.summary import summarize
 from evmd.campaign.core import check_grid, grid_points, member_seed, point_config
 from evmd.config import Config, as_config, check_run_plan
-from evmd.operations.sampler import ObservableRecorder
+from evmd.operations.sampler import Sampler as ObservableRecorder
 from evmd.simulation import Simulation
 
 __all__ = ["grid_configs", "member_seed", "run_member", "sweep", "table"]

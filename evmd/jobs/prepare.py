@@ -15,7 +15,7 @@ File layout (HDF5)
                   config), root_seed, members (members in the file), members_requested
                   (the largest K asked for), protocol, protocol_parameters (JSON of
                   [packing]), created
-/members/<k>/     positions, velocities, radii, masses, species, image (evmd.io.runfile.write_state,
+/members/<k>/     positions, velocities, radii, masses, species, image (evmd.io.states.write_state,
                   float64/int64), attrs time, lx, lz, boundary, member, seed_entropy (str),
                   spawn_key (JSON), packing_fraction, compression (JSON, incl. wall_seconds),
                   equilibration (JSON), version
@@ -46,7 +46,7 @@ from evmd import __version__
 from evmd.config import ConfigError, as_config
 from evmd.init.packing import prepare_state
 from evmd.io.checkpoint import replace_atomically
-from evmd.io.runfile import PREPARED_FORMAT, write_state
+from evmd.io.states import PREPARED_FORMAT, write_state
 
 FORMAT = PREPARED_FORMAT
 PREPARED_FILE = "prepared.h5"
