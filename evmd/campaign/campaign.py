@@ -145,7 +145,7 @@ class Campaign:
 
     @staticmethod
     def _check_start(cfg: Config, path: Path, point: dict) -> None:
-        from evmd.init.packing import load_start_state
+        from evmd.init.start import load_start_state
 
         try:
             load_start_state(cfg.replace(system={"initial": str(path), "member": 0}))
