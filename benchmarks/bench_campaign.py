@@ -9,7 +9,8 @@
    campaign's start-up (cluster, worker imports, numba cache load) is timed separately
    (a campaign with one member); overhead per member = (campaign - start-up - serial) / M.
 2. Efficiency from 1 to 2 workers on a realistic member (``--n``, ``--eta``, ``--duration``):
-   ``--members`` members on 1 worker, then on 2; efficiency = T1 / (2 T2).
+   ``--members`` members on 1 worker, then on 2; efficiency = T1 / (2 T2), with and without
+   the start-up of part 1. On a host with other load, 2 workers get less than 2 cores.
 
 Prints a table with the CPU model and the load average before and after (the host may be
 shared: compare with `uptime`). Wall times [s] from time.perf_counter.
@@ -111,12 +112,15 @@ def main():
 
         t1 = campaign(tmp, "r1", real, args.members, 1)
         t2 = campaign(tmp, "r2", real, args.members, 2)
+        m1, m2 = t1 - t_start1, t2 - t_start2  # the start-ups measured above subtracted
         print(f"\n## 1 -> 2 workers: {args.members} members of N = {args.n}, eta = {args.eta}, "
-              f"{args.duration:g} time units (start-up included)\n")
-        print("| workers | wall [s] | members/hour | efficiency T1/(k Tk) |")
-        print("|---|---|---|---|")
-        print(f"| 1 | {t1:.1f} | {3600 * args.members / t1:.0f} | 1 |")
-        print(f"| 2 | {t2:.1f} | {3600 * args.members / t2:.0f} | {t1 / (2 * t2):.2f} |")
+              f"{args.duration:g} time units\n")
+        print("| workers | wall [s] | members/hour | efficiency T1/(k Tk) | wall - start-up [s] "
+              "| efficiency without start-up |")
+        print("|---|---|---|---|---|---|")
+        print(f"| 1 | {t1:.1f} | {3600 * args.members / t1:.0f} | 1 | {m1:.1f} | 1 |")
+        print(f"| 2 | {t2:.1f} | {3600 * args.members / t2:.0f} | {t1 / (2 * t2):.2f} | "
+              f"{m2:.1f} | {m1 / (2 * m2):.2f} |")
     print(f"\n# load average after: {load()}")
 
 
