@@ -22,7 +22,7 @@ from evmd.analysis.statistics import ensemble_mean
 from evmd.analysis.summary import summarize
 from evmd.campaign.core import check_grid, grid_points, member_seed, point_config
 from evmd.config import Config, as_config, check_run_plan
-from evmd.operations.sampler import ObservableRecorder
+from evmd.operations.sampler import Sampler
 from evmd.simulation import Simulation
 
 __all__ = ["grid_configs", "member_seed", "run_member", "sweep", "table"]
@@ -43,7 +43,7 @@ def run_member(config: dict, root_seed: int, member: int) -> dict:
     cfg = as_config(config)
     check_run_plan(cfg)
     sim = Simulation(cfg, seed=member_seed(root_seed, member))
-    rec = sim.add_operation(ObservableRecorder(cfg.run.sample_interval))
+    rec = sim.add_operation(Sampler(cfg.run.sample_interval))
     sim.run(until=sim.time + cfg.run.equilibration + cfg.run.duration)
     out = summarize(_InMemoryRun(rec.arrays(), cfg, sim.counters, sim.wall_seconds,
                                  sim.derived.to_dict()))
