@@ -30,7 +30,7 @@ from evmd.config import Config, ConfigError, as_config
 from evmd.init.start import start_state
 from evmd.interrupt import InterruptGuard
 from evmd.io.checkpoint import check_layout
-from evmd.memory import check_memory
+from evmd.model.memory import check_memory
 from evmd.kernels import layout as L
 from evmd.model.calibration import driving_amplitude
 from evmd.model.eventloop import EventLoop, SimulationError

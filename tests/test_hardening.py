@@ -537,9 +537,9 @@ def test_resume_falls_back_to_the_previous_checkpoint(tmp_path):
 # ----------------------------------------------------------------------------- item 8
 def test_run_that_cannot_fit_is_refused_up_front(tmp_path):
     """Guards issue 19 item 8: n = 100000000 allocated for 30 s and died with a MemoryError
-    traceback. The estimate (evmd.memory) refuses it by name before anything is allocated
+    traceback. The estimate (evmd.model.memory) refuses it by name before anything is allocated
     and before the output directory is made."""
-    from evmd.memory import estimate_bytes
+    from evmd.model.memory import estimate_bytes
 
     cfg = write(tmp_path / "c.toml", b"[system]\nn = 100000000\npacking_fraction = 0.3\n")
     line = one_error_line(invoke(["run", cfg, "--out", tmp_path / "o", "-q"]),
@@ -568,7 +568,7 @@ def test_dilute_box_gets_a_grid_sized_by_the_disks():
     """Guards issue 19 item 8: memory followed the box area (packing_fraction 1e-6 with
     n = 200 took 3.2 GB, 1e-7 failed): the grid holds at most memory.cell_cap(n) cells, in
     the engine and in the random placement."""
-    from evmd.memory import cell_cap
+    from evmd.model.memory import cell_cap
 
     for eta in (1e-6, 1e-7):
         sim = evmd.Simulation({"system": {"n": 200, "packing_fraction": eta}})
@@ -601,18 +601,18 @@ def test_wide_cells_give_the_same_dynamics():
     """A dilute driven run with the grid capped (cells 1.42 x wider than the contact distance)
     against the same run with cells one contact distance wide: the same collisions, the same
     positions to 1e-9 (cell crossings are not physical events; they only round differently)."""
-    import evmd.memory
+    import evmd.model.memory
 
     cfg = {"system": {"n": 2000, "packing_fraction": 0.005},
            "dynamics": {"restitution": 0.9, "friction": 1.0}, "run": {"seed": 2}}
     capped = evmd.Simulation(cfg)
     capped.run(until=20.0)
-    old = evmd.memory.MAX_CELLS_PER_DISK
-    evmd.memory.MAX_CELLS_PER_DISK = 10**6
+    old = evmd.model.memory.MAX_CELLS_PER_DISK
+    evmd.model.memory.MAX_CELLS_PER_DISK = 10**6
     try:
         fine = evmd.Simulation(cfg)
     finally:
-        evmd.memory.MAX_CELLS_PER_DISK = old
+        evmd.model.memory.MAX_CELLS_PER_DISK = old
     fine.run(until=20.0)
     assert capped.derived.cell_width_x > 1.4 * fine.derived.cell_width_x
     assert capped.counters["collisions"] == fine.counters["collisions"] > 20

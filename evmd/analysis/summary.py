@@ -24,7 +24,7 @@ from evmd.analysis.statistics import mean_sem, rate_estimate
 
 GUARD_WARN_FRACTION = 0.005
 """guarded_fraction above which the summary warns: the collapse guard (collisions made elastic)
-measurably shifts the temperature there; measured with benchmarks/guard_effect.py, see
+measurably shifts the temperature there; measured with docs/scripts/guard_effect.py, see
 docs/robustness.md ("The collapse guard")"""
 
 # unit and meaning of every key summarize() can return (the *_sem keys: the same unit)

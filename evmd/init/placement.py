@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from evmd.config import Config, ConfigError
-from evmd.memory import cell_cap
+from evmd.model.memory import cell_cap
 from evmd.kernels.placement import random_sequential_placement
 from evmd.model.state import BIG, INTRUDER, SMALL, Box, State
 

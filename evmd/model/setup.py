@@ -22,7 +22,7 @@ from evmd.kernels import calendar
 from evmd.kernels import layout as L
 from evmd.kernels.dynamics import s_of_t
 from evmd.kernels.layout import Params, World
-from evmd.memory import cell_cap
+from evmd.model.memory import cell_cap
 from evmd.model import theory
 from evmd.model.eventloop import EventLoop
 from evmd.model.state import INTRUDER, State

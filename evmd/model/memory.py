@@ -9,7 +9,7 @@ took 217 MB. The estimate uses 600 B per particle (margin for the compression's 
 sampler's temporaries) + 8 B per cell + 300 MB, and refuses a run whose estimate exceeds the
 memory available (MemAvailable, or a cgroup / RLIMIT_AS limit if lower).
 
-    python -c "import evmd.memory as m; print(m.estimate_bytes(evmd.Config()))"
+    python -c "import evmd.model.memory as m; print(m.estimate_bytes(evmd.Config()))"
 """
 
 from __future__ import annotations

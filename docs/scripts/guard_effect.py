@@ -1,7 +1,7 @@
 """How much the collapse guard changes the temperature, against the guarded fraction.
 
-    python benchmarks/guard_effect.py                 # eps = 0.7, eta = 0.4, pair kicks, N = 400
-    python benchmarks/guard_effect.py --eps 0.5 --duration 100
+    python docs/scripts/guard_effect.py                 # eps = 0.7, eta = 0.4, pair kicks, N = 400
+    python docs/scripts/guard_effect.py --eps 0.5 --duration 100
 
 A physics measurement (not a speed benchmark): the same driven steady state is run with
 ``collapse_guard = "none"`` (the reference: at these parameters it does not collapse) and
