@@ -217,7 +217,9 @@ def test_failing_member_error_json_others_complete_nonzero_exit(tmp_path, client
     assert bad.id in res.stdout and "RunFileError" in res.stdout
     err = json.loads((member_dir(out, bad.id) / "error.json").read_text())
     assert err["point"] == {"dynamics.restitution": 0.9} and err["member"] == 0
-    assert err["type"] == "RunFileError" and "Traceback" in err["traceback"]
+    # a file that is not HDF5 is a damaged run (evmd.io.runfile.DamagedRunFileError, a
+    # RunFileError whose message points to run_prev.h5 where there is one)
+    assert err["type"] == "DamagedRunFileError" and "Traceback" in err["traceback"]
     assert (member_dir(out, bad.id) / "run.h5").read_text() == "not an HDF5 file"
     st = json.loads(invoke(["campaign", "status", out, "--json"]).stdout)
     assert (st["done"], st["failed"], st["pending"], st["running"]) == (3, 1, 0, 0)
