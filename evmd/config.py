@@ -33,6 +33,7 @@ DRIVING_KINDS = ("auto", "single", "pair", "none")
 COLLAPSE_GUARDS = ("tc", "velocity", "both", "none")
 CONTACT_MODELS = ("jenkins-mancini", "luding")
 INTRUDER_POSITIONS = ("center", "left")
+FORCE_MODELS = ("exact", "kicks")
 PACKING_PROTOCOLS = ("lubachevsky-stillinger",)
 EQUILIBRATION_DYNAMICS = ("elastic", "run")
 
@@ -117,8 +118,12 @@ class Intruder:
     """[m_s]"""
     force: float = 0.0
     """[m_s R_s/time^2] constant pulling force F along +x"""
+    force_model: str = "exact"
+    """how the force acts: "exact" (integrated exactly between events, no kicks) | "kicks"
+    (the paper's kicks F Delta t every kick_interval, Eq. 3)"""
     kick_interval: Any = "auto"
-    """[time] Delta t of the force kicks F Delta t: "auto" (1e-4/omega_E) or a number"""
+    """[time] force_model = "kicks": Delta t of the kicks F Delta t: "auto" (1e-4/omega_E) or a
+    number"""
     position: Any = "center"
     """"center" | "left" (near the left end, for the momentum front) | [x, z] in [R_s]"""
 
@@ -440,6 +445,8 @@ def validate(cfg: Config, plan: bool = True) -> None:
     _check("intruder.radius", it.radius, _finite(it.radius) and it.radius > 0, "a finite number > 0")
     _check("intruder.mass", it.mass, _finite(it.mass) and it.mass > 0, "a finite number > 0")
     _check("intruder.force", it.force, _finite(it.force), "a finite number")
+    _check("intruder.force_model", it.force_model, it.force_model in FORCE_MODELS,
+           " | ".join(FORCE_MODELS))
     _check("intruder.kick_interval", it.kick_interval,
            it.kick_interval == "auto" or (_finite(it.kick_interval) and it.kick_interval > 0),
            '"auto" or a finite number > 0 [time]')

@@ -101,7 +101,7 @@ def derive(cfg: Config, state: State) -> Derived:
     if kind != "none" and p_dr == 0.0:
         kind = "none"
     it = cfg.intruder
-    if it.enabled and it.force != 0.0:
+    if it.enabled and it.force != 0.0 and it.force_model == "kicks":
         force_dt = 1e-4 / omega if it.kick_interval == "auto" else float(it.kick_interval)
     else:
         force_dt = math.inf
@@ -228,6 +228,12 @@ class Simulation:
         tc = d.tc_time if (guarded and d.collapse_guard in ("tc", "both")) else 0.0
         vg = d.guard_velocity if (guarded and d.collapse_guard in ("velocity", "both")) else 0.0
         kick_mode = {"none": 0, "single": 1, "pair": 2}[der.kick_kind]
+        # force_model "exact": the force on the large particles (the intruder) is integrated
+        # exactly between events (no force kicks: der.force_interval is inf)
+        exact_fx = 0.0
+        if (cfg.intruder.enabled and cfg.intruder.force_model == "exact" and large.any()
+                and not math.isfinite(der.force_interval)):
+            exact_fx = float(cfg.intruder.force)
         mean_interval = math.inf
         if kick_mode:
             mean_interval = (1.0 if kick_mode == 1 else 2.0) / der.kick_frequency
@@ -241,7 +247,7 @@ class Simulation:
             tc_s=float(s_of_t(tc, d.friction)), guard_velocity=float(vg), kick_mode=kick_mode,
             kick_amplitude=float(der.kick_amplitude), kick_mean_interval=float(mean_interval),
             kick_range=float(cfg.driving.kick_range), force_interval=float(der.force_interval),
-            prefetch=0)
+            exact_force_x=exact_fx, exact_force_z=0.0, prefetch=0)
         pf = L.rows(n, L.NF, np.float64)
         pf[:, L.X:L.Z + 1] = state.positions
         pf[:, L.UX:L.UZ + 1] = state.velocities

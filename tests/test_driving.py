@@ -79,7 +79,8 @@ def frictionless_pull_config(force, seed=0, boundary="periodic-x"):
                        "aspect_ratio": 1.0},
             "dynamics": {"restitution": 0.9, "friction": 0.0},
             "driving": {"kind": "auto", "temperature": 1.0},
-            "intruder": {"enabled": True, "force": force, "kick_interval": 1e-3},
+            "intruder": {"enabled": True, "force": force, "kick_interval": 1e-3,
+                         "force_model": "kicks"},
             "run": {"seed": seed}}
 
 
@@ -118,7 +119,8 @@ def test_friction_pull_momentum_follows_eq_11():
     gamma, force = 1.0, 200.0
     cfg = {"system": {"n": 500, "packing_fraction": 0.3, "boundary": "periodic-x"},
            "dynamics": {"restitution": 0.9, "friction": gamma},
-           "intruder": {"enabled": True, "force": force, "kick_interval": 1e-3}}
+           "intruder": {"enabled": True, "force": force, "kick_interval": 1e-3,
+                         "force_model": "kicks"}}
     px = []
     for seed in range(16):
         sim = Simulation(cfg, seed=seed)
@@ -139,7 +141,7 @@ def test_free_intruder_reaches_terminal_velocity():
     O((gamma Delta t)^2) = 1e-6 relative error for Delta t = 1e-3."""
     st = State([[50.0, 50.0]], [[0.0, 0.0]], [2.0], [4.0], [2], Box(100.0, 100.0, "periodic"))
     sim = make_sim(st, friction=1.0, intruder={"enabled": True, "force": 10.0,
-                                               "kick_interval": 1e-3})
+                                               "kick_interval": 1e-3, "force_model": "kicks"})
     rec = sim.add_operation(ObservableRecorder(1.0))
     sim.run(until=8.0)
     a = rec.arrays()
@@ -209,7 +211,7 @@ def _intruder_velocity(kick_interval_omega, members, duration):
     cfg = {"system": {"n": 1000, "packing_fraction": 0.5, "boundary": "periodic-x",
                       "aspect_ratio": 0.5},
            "dynamics": {"restitution": 0.9, "friction": 1.0},
-           "intruder": {"enabled": True, "force": 5.0,
+           "intruder": {"enabled": True, "force": 5.0, "force_model": "kicks",
                         "kick_interval": kick_interval_omega / omega},
            "run": {"duration": duration, "equilibration": 5.0, "sample_interval": 0.5}}
     return ensemble_mean([run_member(cfg, 11, k)["intruder_velocity_mean"]

@@ -95,7 +95,7 @@ def test_prefetch_changes_nothing_but_speed():
     # N = 1200: P = 2048 leaves, so the next-event hint skips a tree level (calendar.hint_skip)
     cfg = {"system": {"n": 1200, "packing_fraction": 0.6}, "run": {"seed": 7},
            "dynamics": {"restitution": 0.8, "friction": 0.5},
-           "intruder": {"enabled": True, "force": 5.0}}
+           "intruder": {"enabled": True, "force": 5.0, "force_model": "kicks"}}
     sims = []
     for level in (0, 1, 2):
         sim = evmd.Simulation(cfg)

@@ -43,6 +43,9 @@ KEYS = {
     "min_gap": ("", "smallest (r_ij - sigma_ij) / sigma_ij over the samples"),
     "intruder_velocity_mean": ("R_s/time", "mean x-velocity of the intruder"),
     "intruder_force": ("m_s R_s/time^2", "intruder.force"),
+    "intruder_force_model": ("", 'how the force acted: "exact" (integrated exactly) or "kicks" '
+                                 "(F Delta t every intruder_kick_interval, Eq. 3)"),
+    "intruder_kick_interval": ("time", "Delta t of the force kicks"),
     "mobility": ("time/m_s", "intruder_velocity_mean / intruder_force"),
     "intruder_free_velocity": ("R_s/time", "F / (m_0 gamma): the intruder alone in friction"),
     "kick_amplitude": ("m_s R_s/time", "p_dr of Eq. 7"),
@@ -61,6 +64,8 @@ NOT_APPLICABLE = {
     "energy_relative_drift": "conservative runs only (eps = 1, gamma = 0, no kicks or force)",
     "events_per_second": "no time in the event loop",
     "collision_frequency": "fewer than two stationary samples",
+    "intruder_force_model": "no force on the intruder",
+    "intruder_kick_interval": 'force_model = "exact": no force kicks',
 }
 
 
@@ -124,6 +129,12 @@ def summarize(run) -> dict:
         out["intruder_velocity_mean"], out["intruder_velocity_sem"] = v.mean, v.sem
         f = cfg.intruder.force
         out["intruder_force"] = f
+        # from the derived quantities stored with the run (runs of evmd before the exact model
+        # have no intruder.force_model in their config, and used kicks)
+        dt = der.get("force_interval")
+        kicks = dt is not None and math.isfinite(float(dt))
+        out["intruder_force_model"] = "kicks" if kicks else ("exact" if f != 0 else None)
+        out["intruder_kick_interval"] = float(dt) if kicks else None
         if f != 0:
             out["mobility"] = v.mean / f
             out["mobility_sem"] = v.sem / abs(f)

@@ -158,3 +158,318 @@ def t_of_s_np(s, gamma):
         return s.copy()
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.where(gamma * s < 1.0, -np.log1p(-gamma * s) / gamma, np.inf)
+
+
+# ============================================================================ exact constant force
+# A large particle (the intruder) pulled by a constant force F obeys m dv/dt = F - gamma m v
+# between events. In real time tau since a reference time where it has velocity v0:
+#     v(tau) = v0 e^(-gamma tau) + a E(tau),       r(tau) = r0 + v0 E(tau) + a B(tau),
+#     a = F/m,  E(tau) = (1 - e^(-gamma tau))/gamma,  B(tau) = (tau - E(tau))/gamma = tau^2 psi(gamma tau)
+# (gamma = 0: E = tau, B = tau^2/2). In the rescaled time of the epoch the particle keeps its
+# position at its clock s_c and its scaled velocity u = v e^(gamma t) there; from s_c to s
+#     lam = (s - s_c)/(1 - gamma s_c)  (= E of the real time elapsed),
+#     r(s) = r_c + u_c (s - s_c) + a B,   u(s) = u_c + a (s - s_c)/((1 - gamma s_c)(1 - gamma s)),
+# with B = lam^2 phi(gamma lam), phi(q) = (-log(1-q) - q)/q^2. The fluid stays on straight
+# lines in s. Contact times involving a forced particle are found in real time tau (where the
+# motion is smooth and its bounds simple: d'' = e^(-gamma tau)(A - gamma d'(0))) and mapped back
+# to s by ds = (1 - gamma s) E(tau). docs/engine.md derives this and explains why no root
+# (grazing and double roots included) can be skipped.
+
+@kernel(inline=True)
+def flight_E(tau, gamma):
+    """E(tau) = (1 - exp(-gamma tau))/gamma [time] (tau for gamma = 0); same as s_of_t."""
+    if gamma == 0.0:
+        return tau
+    return -math.expm1(-gamma * tau) / gamma
+
+
+# Taylor coefficients: psi(x) = sum_k (-1)^k x^k/(k+2)!, phi(q) = sum_k q^k/(k+2)
+_PSI_C = np.array([(-1.0) ** k / math.factorial(k + 2) for k in range(16)])
+_PHI_C = np.array([1.0 / (k + 2) for k in range(32)])
+
+
+@kernel(inline=True)
+def _horner(c, x, n):
+    tot = c[n - 1]
+    for k in range(n - 2, -1, -1):
+        tot = tot * x + c[k]
+    return tot
+
+
+@kernel(inline=True)
+def psi(x):
+    """psi(x) = (x - 1 + e^(-x))/x^2 for x >= 0 (1/2 at 0), free of cancellation: the Taylor
+    series (terms until below 1e-17 of the sum) up to x = 0.5, beyond the closed form."""
+    if x < 0.5:
+        if x < 0.01:
+            return _horner(_PSI_C, x, 7)
+        return _horner(_PSI_C, x, 15)
+    return (x + math.expm1(-x)) / (x * x)
+
+
+@kernel(inline=True)
+def flight_B(tau, gamma):
+    """B(tau) = (tau - E(tau))/gamma [time^2]: displacement per unit acceleration from rest."""
+    return tau * tau * psi(gamma * tau)
+
+
+@kernel(inline=True)
+def bend_of_lam(lam, gamma):
+    """B as a function of lam = E(tau) (the rescaled time elapsed in a local epoch):
+    lam^2 phi(gamma lam), phi(q) = (-log(1-q) - q)/q^2 = sum_k q^k/(k+2) (1/2 at 0)."""
+    q = gamma * lam
+    if q < 0.25:  # series: terms until below 1e-17 of the sum; beyond, rounding < 1e-15
+        if q < 0.001:
+            return lam * lam * _horner(_PHI_C, q, 6)
+        if q < 0.03:
+            return lam * lam * _horner(_PHI_C, q, 12)
+        return lam * lam * _horner(_PHI_C, q, 28)
+    if q >= 1.0:
+        return INF
+    return (-math.log1p(-q) - q) / (gamma * gamma)
+
+
+@kernel(inline=True)
+def forced_position_at(pf, j, s, ax, az, gamma):
+    """(x, z, ux, uz) of a particle with constant acceleration (ax, az) [R_s/time^2] extrapolated
+    from its clock to rescaled time s (no state change); see the section comment."""
+    sc = pf[j, SCLOCK]
+    ds = s - sc
+    fc = 1.0 - gamma * sc
+    b = bend_of_lam(ds / fc, gamma)
+    du = ds / (fc * (1.0 - gamma * s))
+    return (pf[j, X] + pf[j, UX] * ds + ax * b, pf[j, Z] + pf[j, UZ] * ds + az * b,
+            pf[j, UX] + ax * du, pf[j, UZ] + az * du)
+
+
+@kernel(inline=True)
+def forced_stream(pf, i, s, ax, az, gamma):
+    """Advance a particle with constant acceleration (ax, az) to rescaled time s exactly."""
+    x, z, ux, uz = forced_position_at(pf, i, s, ax, az, gamma)
+    pf[i, X] = x
+    pf[i, Z] = z
+    pf[i, UX] = ux
+    pf[i, UZ] = uz
+    pf[i, SCLOCK] = s
+
+
+@kernel(inline=True)
+def tau_to_ds(tau, s, gamma):
+    """Rescaled delay, from rescaled time s, of an event tau [time] later (inf stays inf)."""
+    if tau == INF:
+        return INF
+    return (1.0 - gamma * s) * flight_E(tau, gamma)
+
+
+@kernel(inline=True)
+def ds_to_tau(ds, s, gamma):
+    """Real time [time] from rescaled time s to s + ds (inf if out of reach, 0 if ds <= 0)."""
+    if ds <= 0.0:
+        return 0.0
+    if ds == INF:
+        return INF
+    return t_of_s(ds / (1.0 - gamma * s), gamma)
+
+
+@kernel(inline=True)
+def _reach_y(v, a, gamma, tau):
+    """y(tau) = v E + a B and y' = v e^(-gamma tau) + a E (1-D forced flight)."""
+    e = flight_E(tau, gamma)
+    return v * e + a * flight_B(tau, gamma), v * math.exp(-gamma * tau) + a * e
+
+
+@kernel
+def first_reach_tau(dist, v, a, gamma):
+    """First real time tau >= 0 [time] at which a 1-D forced flight y(tau) = v E + a B (velocity v,
+    acceleration a, friction gamma) reaches ``dist`` >= 0, or inf.
+
+    y' = w(tau) is monotonic (w' = e^(-gamma tau)(a - gamma v) has one sign), so y has at most one
+    extremum, at tau* where w = 0: the pieces [0, tau*] and [tau*, inf) are monotonic, the first
+    one on which y reaches dist is bracketed (at tau* or by doubling) and the root found by a
+    safeguarded Newton iteration to full precision. A boundary already reached (dist <= 0): 0 if
+    moving outward (v > 0, or v = 0 and a > 0), else the first return to it."""
+    if dist <= 0.0:
+        if v > 0.0 or (v == 0.0 and a > 0.0):
+            return 0.0
+        dist = 0.0
+    if a == 0.0:  # straight in s
+        if v <= 0.0 or gamma * dist >= v:
+            return INF
+        return t_of_s(dist / v, gamma)
+    tstar = INF  # w(tau*) = 0: e^(-gamma tau*) = a/(a - gamma v)
+    if v * a < 0.0:
+        tstar = math.log1p(-gamma * v / a) / gamma if gamma > 0.0 else -v / a
+    lo = 0.0
+    if a - gamma * v >= 0.0:  # y convex: decreasing up to tau* (if v < 0), then increasing
+        if a <= 0.0:
+            return INF
+        if v < 0.0:
+            lo = tstar
+        hi = INF
+    else:  # y concave: increasing up to tau*, then decreasing
+        if v <= 0.0:
+            return INF
+        hi = tstar
+        if hi < INF:
+            yh, _ = _reach_y(v, a, gamma, hi)
+            if yh < dist:
+                return INF
+    ylo, wlo = _reach_y(v, a, gamma, lo)
+    if ylo >= dist:
+        return lo
+    if hi == INF:  # y increases without bound on [lo, inf): bracket by doubling
+        need = dist - ylo
+        step = need / (abs(wlo) + math.sqrt(abs(a) * need)) + 1e-300
+        hi = lo + step
+        for _ in range(2100):
+            yh, _w = _reach_y(v, a, gamma, hi)
+            if yh >= dist:
+                break
+            lo = hi
+            step *= 2.0
+            hi = lo + step
+    # safeguarded Newton on [lo, hi], y(lo) < dist <= y(hi), y increasing
+    t = 0.5 * (lo + hi)
+    for _ in range(200):
+        y, w = _reach_y(v, a, gamma, t)
+        g = y - dist
+        if g > 0.0:
+            hi = t
+        elif g < 0.0:
+            lo = t
+        else:
+            return t
+        tn = t - g / w if w > 0.0 else 0.5 * (lo + hi)
+        if not (lo < tn < hi):
+            tn = 0.5 * (lo + hi)
+        if tn == t or hi - lo <= 2.2e-16 * hi:
+            return hi
+        t = tn
+    return hi
+
+
+@kernel
+def forced_interval_exit_tau(x, v, a, lo, hi, lo_open, hi_open, gamma):
+    """First tau [time] at which a 1-D forced flight from x (velocity v, acceleration a) leaves
+    [lo, hi] through an open side, and the side (0: lo, 1: hi; -1: never)."""
+    best = INF
+    side = -1
+    if hi_open:
+        t = first_reach_tau(hi - x, v, a, gamma)
+        if t < best:
+            best = t
+            side = 1
+    if lo_open:
+        t = first_reach_tau(x - lo, -v, -a, gamma)
+        if t < best:
+            best = t
+            side = 0
+    return best, side
+
+
+@kernel(inline=True)
+def _pair_state(dx, dz, vx, vz, ax, az, gamma, tau):
+    """Relative position and velocity at tau of d(tau) = D + V E + A B."""
+    e = flight_E(tau, gamma)
+    b = flight_B(tau, gamma)
+    ex = math.exp(-gamma * tau)
+    return (dx + vx * e + ax * b, dz + vz * e + az * b, vx * ex + ax * e, vz * ex + az * e)
+
+
+@kernel(inline=True)
+def _seg_dist2(ax, az, dx, dz):
+    """Squared distance from the origin to the segment [a, a + d]."""
+    dd = dx * dx + dz * dz
+    t = 0.0
+    if dd > 0.0:
+        t = min(max(-(ax * dx + az * dz) / dd, 0.0), 1.0)
+    px = ax + t * dx
+    pz = az + t * dz
+    return px * px + pz * pz
+
+
+@kernel(inline=True)
+def _clear_of(px, pz, ux, uz, wx, wz, sigma):
+    """True if the parallelogram p + e u + b w (e, b in [0, 1]) keeps a distance > sigma from
+    the origin. The relative path D + V E(tau) + A B(tau) of a pair lies in it for tau up to a
+    horizon (u = V E, w = A B there: E and B grow monotonically from 0)."""
+    det = ux * wz - uz * wx
+    if det != 0.0:
+        e = (wx * pz - wz * px) / det
+        b = (uz * px - ux * pz) / det
+        if 0.0 <= e <= 1.0 and 0.0 <= b <= 1.0:
+            return False
+    s2 = sigma * sigma
+    return (_seg_dist2(px, pz, ux, uz) > s2 and _seg_dist2(px + wx, pz + wz, ux, uz) > s2
+            and _seg_dist2(px, pz, wx, wz) > s2 and _seg_dist2(px + ux, pz + uz, wx, wz) > s2)
+
+
+@kernel
+def forced_pair_tau(dx, dz, vx, vz, ax, az, sigma, gamma, lam_max):
+    """First real time tau [time] before the horizon at which two disks, relative position (dx, dz),
+    true relative velocity (vx, vz) and relative acceleration (ax, az) (constant forces, common
+    friction gamma), come into contact |d| = sigma while approaching; inf if not before tau_max.
+
+    Conservative advancement: with f = |d|^2 - sigma^2 and a bound M >= |f''| on [tau, tau + D]
+    (from |d''| <= K = |A - gamma d'(tau)| there), f(tau + x) >= f + f' x - M x^2/2, so stepping
+    to the first root of that parabola (or by D when it has none in [0, D]) never passes a root
+    of f; near a simple root the steps converge quadratically, from below (not yet in contact).
+    Overlapping and approaching: 0; overlapping and receding: the overlap is left first
+    (treated as contact), so a pair that just collided finds its next contact, which a force
+    can bring about. The horizon is given as lam_max = E(tau_max) (inf: none); pairs whose
+    path cannot come within sigma before it (_clear_of) are rejected without iteration."""
+    if lam_max <= 0.0:
+        return INF
+    tau_max = INF
+    if lam_max < INF and gamma * lam_max < 1.0:
+        bm = bend_of_lam(lam_max, gamma)
+        if _clear_of(dx, dz, vx * lam_max, vz * lam_max, ax * bm, az * bm, sigma):
+            return INF
+        tau_max = t_of_s(lam_max, gamma)
+    sig2 = sigma * sigma
+    d2 = dx * dx + dz * dz
+    vn = math.sqrt(vx * vx + vz * vz)
+    an = math.sqrt(ax * ax + az * az)
+    gap = math.sqrt(d2) - sigma
+    f = d2 - sig2
+    fp = 2.0 * (dx * vx + dz * vz)
+    if f <= 0.0:
+        if fp < 0.0:
+            return 0.0
+        f = 0.0
+    scale = max(gap, 1e-3 * sigma)
+    trial = scale / (vn + math.sqrt(an * scale) + 1e-300)
+    tau = 0.0
+    xa, za, vxa, vza = dx, dz, vx, vz
+    for _ in range(5000):
+        kx = ax - gamma * vxa
+        kz = az - gamma * vza
+        k = math.sqrt(kx * kx + kz * kz)
+        dn = math.sqrt(xa * xa + za * za)
+        va = math.sqrt(vxa * vxa + vza * vza)
+        dmax = min(trial, tau_max - tau)
+        vb = va + k * dmax
+        m = 2.0 * (vb * vb + (dn + va * dmax + 0.5 * k * dmax * dmax) * k)
+        if m > 0.0:
+            disc = math.sqrt(fp * fp + 2.0 * m * f)
+            x = 2.0 * f / (disc - fp) if fp < 0.0 else (fp + disc) / m
+        else:
+            x = f / -fp if fp < 0.0 else INF
+        if x >= dmax:
+            tau += dmax
+            if tau >= tau_max:
+                return INF
+            trial = 2.0 * dmax
+        else:
+            if x <= 2.2e-16 * tau:
+                return tau  # converged: the step no longer moves tau
+            tau += x
+            trial = 2.0 * x
+        xa, za, vxa, vza = _pair_state(dx, dz, vx, vz, ax, az, gamma, tau)
+        f = xa * xa + za * za - sig2
+        fp = 2.0 * (xa * vxa + za * vza)
+        if fp < 0.0 and f <= 4.4e-16 * sig2:
+            return tau  # in contact to round-off, approaching
+        if f < 0.0:
+            f = 0.0  # overlap of round-off size while receding (a graze): not a contact
+    return tau  # not reached in practice (a grazing contact approached geometrically)

@@ -22,17 +22,21 @@ from . import calendar
 from .boundaries import minimum_image, reflect
 from .cells import build as build_cells
 from .cells import (
-    crossing_ds, move_to_neighbour, prefetch_block, prefetch_disk, prefetch_next_disk, scan_block,
+    block_of, crossing_ds, move_to_neighbour, wrap, prefetch_block, prefetch_disk, prefetch_next_disk, scan_block,
     scan_large, scan_neighbours, strip_of,
 )
 from .driving import apply_impulse, choose_partner
 from .dynamics import decay, event_s, pair_contact_ds, s_of_t, stream, t_of_s, wall_contact_ds
+from .dynamics import (
+    ds_to_tau, flight_E, forced_interval_exit_tau, forced_pair_tau, forced_position_at,
+    forced_stream, tau_to_ds,
+)
 from .interactions import collide, wall_restitution_for
 from .layout import (
     C_COLLISIONS, C_CROSSINGS, C_EVENTS, C_FORCE_KICKS, C_GUARDED, C_KICK_FALLBACK, C_KICKS,
     C_STALE, C_WALL, CELL, COLL_S, COUNT, CROSS_DIR, CROSS_S, F_FORCE_IMPULSE_X,
-    F_FORCE_IMPULSE_Z, F_KICK_ENERGY, F_VIRIAL, F_WALL_IMPULSE, FORCE_S, FORCE_T,
-    KICK_S, KICK_T, LAST_COLL, MASS, NO_PARTNER, PARTNER, PCOUNT, RADIUS,
+    F_FORCE_IMPULSE_Z, F_KICK_ENERGY, F_VIRIAL, F_WALL_IMPULSE, FORCE_S, FORCE_T, INV_MASS,
+    KICK_S, KICK_T, LARGE, LAST_COLL, MASS, NO_PARTNER, NXT, PARTNER, PCOUNT, RADIUS,
     SCLOCK, SPECIES, ST_BUDGET, ST_DONE, ST_NAN, ST_WATCHDOG, UX, UZ, WALL_XHI, WALL_XLO,
     WALL_ZHI, WALL_ZLO, X, Z,
 )
@@ -89,6 +93,9 @@ def _store_crossing(pf, pe, pi, prm, i, s):
 @kernel
 def predict(pf, pe, pi, cal, head, link, large_ids, prm, i, s):
     """All events of particle i (already streamed to s): walls, cells, large particles."""
+    if _exact(prm):
+        _predict_exact(pf, pe, pi, cal, head, link, large_ids, prm, i, s)
+        return
     if prm.prefetch >= 1:
         calendar.prefetch_path(cal, i, 6)  # climbed at the end, by _set_key
     best = INF
@@ -131,11 +138,235 @@ def _predict_after_crossing(pf, pe, pi, cal, head, link, large_ids, prm, i, s, d
     _set_key(pe, cal, i)
 
 
+# ----------------------------------------------------------------------------- exact force
+# Large particles under the exact constant force (Params.exact_force_x/z; docs/engine.md):
+# their paths bend, so every prediction that involves one goes through dynamics' forced_*
+# primitives. Fluid disks stay straight in s and keep the scans above; only these functions and
+# the branches calling them (predict, _crossing, _move) know about the force.
+@kernel(inline=True)
+def _exact(prm):
+    """True if large particles fly under the exact constant force (force_model = "exact")."""
+    return prm.exact_force_x != 0.0 or prm.exact_force_z != 0.0
+
+
+@kernel(inline=True)
+def _accel(pf, prm, j):
+    """Acceleration F/m of large particle j [R_s/time^2]."""
+    return prm.exact_force_x * pf[j, INV_MASS], prm.exact_force_z * pf[j, INV_MASS]
+
+
+@kernel(inline=True)
+def _move(pf, pi, prm, i, s):
+    """Stream particle i to s: on its straight line in s, or, a large particle under the exact
+    force, on its exact path (the force included in its scaled velocity)."""
+    if _exact(prm) and pi[i, LARGE] != 0:
+        ax, az = _accel(pf, prm, i)
+        forced_stream(pf, i, s, ax, az, prm.gamma)
+    else:
+        stream(pf, i, s)
+
+
+@kernel(inline=True)
+def _store_collision_s(pe, pi, link, i, sc, bestj):
+    """Store a collision at absolute rescaled time sc (inf: none) with partner bestj."""
+    pe[i, COLL_S] = sc
+    if sc == INF:
+        bestj = NO_PARTNER
+    pi[i, PARTNER] = bestj
+    pi[i, PCOUNT] = link[bestj, COUNT] if bestj >= 0 else 0
+
+
+@kernel
+def _scan_large_exact(pf, pe, large_ids, prm, i, s, xi, zi, uxi, uzi, axi, azi, ri, cap_s):
+    """Earliest contact (absolute s, partner) of particle i, at (xi, zi) with scaled velocity
+    (uxi, uzi) and acceleration (axi, azi) at s, with the (forced) large particles.
+
+    Searched up to cap_s, an event of i that re-predicts its large-particle contacts, and up to
+    the partner's own next event: every event of a forced particle predicts it anew against
+    the disks of its window and all large particles, so a contact beyond it is found then
+    (a disk outside that window cannot touch it before one of them crosses a cell)."""
+    g = prm.gamma
+    f = 1.0 - g * s
+    best = INF
+    bestj = NO_PARTNER
+    for j in large_ids:
+        if j == i:
+            continue
+        cap = min(cap_s, best, _earliest(pe, j))
+        if cap <= s:
+            continue
+        ajx, ajz = _accel(pf, prm, j)
+        xj, zj, uxj, uzj = forced_position_at(pf, j, s, ajx, ajz, g)
+        dx = minimum_image(xi - xj, prm.lx, prm.periodic_x)
+        dz = minimum_image(zi - zj, prm.lz, prm.periodic_z)
+        tau = forced_pair_tau(dx, dz, (uxi - uxj) * f, (uzi - uzj) * f, axi - ajx, azi - ajz,
+                              ri + pf[j, RADIUS], g, (cap - s) / f)
+        if tau < INF:
+            sc = s + tau_to_ds(tau, s, g)
+            if sc < best:
+                best = sc
+                bestj = j
+    return best, bestj
+
+
+@kernel
+def _predict_forced(pf, pe, pi, cal, head, link, large_ids, prm, i, s):
+    """All events of forced large particle i (streamed to s), all in real time tau from s: its
+    cell crossing and walls (first exit of an interval by the 1-D forced flight), contacts with
+    the disks of its window and with the other large particles. With friction the crossing slot
+    holds a re-prediction (direction -1) at most 1/gamma ahead, so that no stored time comes
+    near s = 1/gamma, where rescaled time loses its resolution."""
+    g = prm.gamma
+    f = 1.0 - g * s
+    ax, az = _accel(pf, prm, i)
+    x = pf[i, X]
+    z = pf[i, Z]
+    vx = pf[i, UX] * f
+    vz = pf[i, UZ] * f
+    r = pf[i, RADIUS]
+    c = pi[i, CELL]
+    cx = c % prm.ncx
+    cz = c // prm.ncx
+    tx, sx = forced_interval_exit_tau(x, vx, ax, cx * prm.wx, (cx + 1) * prm.wx,
+                                      prm.periodic_x or cx > 0,
+                                      prm.periodic_x or cx < prm.ncx - 1, g)
+    tz, sz = forced_interval_exit_tau(z, vz, az, cz * prm.wz, (cz + 1) * prm.wz,
+                                      prm.periodic_z or cz > 0,
+                                      prm.periodic_z or cz < prm.ncz - 1, g)
+    tc = tx
+    d = sx
+    if tz < tc:
+        tc = tz
+        d = 2 + sz
+    if tc == INF:
+        d = -1
+    if g > 0.0 and tc > 1.0 / g:
+        tc = 1.0 / g
+        d = -1
+    bt = INF
+    bj = NO_PARTNER
+    if not prm.periodic_x:
+        t, side = forced_interval_exit_tau(x, vx, ax, r, prm.lx - r, True, True, g)
+        if t < bt:
+            bt = t
+            bj = WALL_XLO if side == 0 else WALL_XHI
+    if not prm.periodic_z:
+        t, side = forced_interval_exit_tau(z, vz, az, r, prm.lz - r, True, True, g)
+        if t < bt:
+            bt = t
+            bj = WALL_ZLO if side == 0 else WALL_ZHI
+    cap = min(tc, ds_to_tau(pe[i, KICK_S] - s, s, g))
+    lam = flight_E(min(bt, cap), g)  # the horizon as E(tau), as forced_pair_tau takes it
+    xlo, xhi, xw, zlo, zhi, zw = block_of(pi, prm, i)
+    for kz in range(zlo, zhi + 1):
+        ccz = wrap(kz, prm.ncz) if zw else kz
+        for kx in range(xlo, xhi + 1):
+            ccx = wrap(kx, prm.ncx) if xw else kx
+            j = head[ccx + prm.ncx * ccz]
+            while j >= 0:
+                dsj = s - pf[j, SCLOCK]
+                dx = minimum_image(x - (pf[j, X] + pf[j, UX] * dsj), prm.lx, prm.periodic_x)
+                dz = minimum_image(z - (pf[j, Z] + pf[j, UZ] * dsj), prm.lz, prm.periodic_z)
+                t = forced_pair_tau(dx, dz, vx - pf[j, UX] * f, vz - pf[j, UZ] * f, ax, az,
+                                    r + pf[j, RADIUS], g, lam)
+                if t < bt:
+                    bt = t
+                    bj = j
+                    lam = flight_E(min(bt, cap), g)
+                j = link[j, NXT]
+    sb = s + tau_to_ds(bt, s, g)
+    sl, jl = _scan_large_exact(pf, pe, large_ids, prm, i, s, x, z, pf[i, UX], pf[i, UZ], ax, az,
+                               r, min(sb, s + tau_to_ds(cap, s, g)))
+    if sl < sb:
+        sb = sl
+        bj = jl
+    _store_collision_s(pe, pi, link, i, sb, bj)
+    pe[i, CROSS_S] = s + tau_to_ds(tc, s, g)
+    pi[i, CROSS_DIR] = d
+    _set_key(pe, cal, i)
+
+
+@kernel
+def _predict_exact(pf, pe, pi, cal, head, link, large_ids, prm, i, s):
+    """predict() when large particles fly under the exact force: a fluid disk scans its cell
+    block as usual and tests the large particles along their exact paths, up to its next event
+    of another kind (which tests them again); a forced particle: _predict_forced."""
+    if prm.prefetch >= 1:
+        calendar.prefetch_path(cal, i, 6)
+    if pi[i, LARGE] != 0:
+        _predict_forced(pf, pe, pi, cal, head, link, large_ids, prm, i, s)
+        return
+    best = INF
+    bestj = NO_PARTNER
+    x = pf[i, X]
+    z = pf[i, Z]
+    r = pf[i, RADIUS]
+    if not prm.periodic_x:
+        ds = wall_contact_ds(x, pf[i, UX], r, prm.lx)
+        if ds < best:
+            best = ds
+            bestj = WALL_XLO if pf[i, UX] < 0.0 else WALL_XHI
+    if not prm.periodic_z:
+        ds = wall_contact_ds(z, pf[i, UZ], r, prm.lz)
+        if ds < best:
+            best = ds
+            bestj = WALL_ZLO if pf[i, UZ] < 0.0 else WALL_ZHI
+    xlo, xhi, xw, zlo, zhi, zw = block_of(pi, prm, i)
+    best, bestj = scan_block(pf, pi, head, link, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, best,
+                             bestj, _pair_ds)
+    _store_crossing(pf, pe, pi, prm, i, s)
+    sb = event_s(s, best, prm.gamma)
+    if sb == INF:
+        bestj = NO_PARTNER
+    sl, jl = _scan_large_exact(pf, pe, large_ids, prm, i, s, x, z, pf[i, UX], pf[i, UZ], 0.0, 0.0,
+                               r, min(sb, pe[i, CROSS_S], pe[i, KICK_S]))
+    if sl < sb:
+        sb = sl
+        bestj = jl
+    _store_collision_s(pe, pi, link, i, sb, bestj)
+    _set_key(pe, cal, i)
+
+
+@kernel
+def _crossing_exact(pf, pe, pi, cal, head, link, large_ids, counters, prm, i, s):
+    """Cell crossing (or, direction -1, a re-prediction) under the exact force. A forced
+    particle predicts all its events anew; a fluid disk scans the new strip and the large
+    particles (up to its next event of another kind)."""
+    d = pi[i, CROSS_DIR]
+    if pi[i, LARGE] != 0:
+        _move(pf, pi, prm, i, s)
+        if d >= 0:
+            move_to_neighbour(pf, pi, head, link, prm, i, d)
+            counters[C_CROSSINGS] += 1
+        _predict_forced(pf, pe, pi, cal, head, link, large_ids, prm, i, s)
+        return
+    stream(pf, i, s)
+    move_to_neighbour(pf, pi, head, link, prm, i, d)
+    counters[C_CROSSINGS] += 1
+    xlo, xhi, xw, zlo, zhi, zw = strip_of(pi, prm, i, d)
+    best = INF
+    bestj = NO_PARTNER
+    if xlo <= xhi and zlo <= zhi:
+        best, bestj = scan_block(pf, pi, head, link, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, best,
+                                 bestj, _pair_ds)
+    _store_crossing(pf, pe, pi, prm, i, s)
+    sb = event_s(s, best, prm.gamma)
+    sl, jl = _scan_large_exact(pf, pe, large_ids, prm, i, s, pf[i, X], pf[i, Z], pf[i, UX],
+                               pf[i, UZ], 0.0, 0.0, pf[i, RADIUS],
+                               min(sb, pe[i, COLL_S], pe[i, CROSS_S], pe[i, KICK_S]))
+    if sl < sb:
+        sb = sl
+        bestj = jl
+    if sb < pe[i, COLL_S]:
+        _store_collision_s(pe, pi, link, i, sb, bestj)
+    _set_key(pe, cal, i)
+
+
 # ----------------------------------------------------------------------------- event handlers
 @kernel
 def _pair_collision(pf, pe, pi, link, counters, accum, pairs, prm, i, j, s):
-    stream(pf, i, s)
-    stream(pf, j, s)
+    _move(pf, pi, prm, i, s)
+    _move(pf, pi, prm, j, s)
     dx = minimum_image(pf[i, X] - pf[j, X], prm.lx, prm.periodic_x)
     dz = minimum_image(pf[i, Z] - pf[j, Z], prm.lz, prm.periodic_z)
     impulse, guarded = collide(pf, pe, i, j, s, dx, dz, prm)
@@ -156,7 +387,7 @@ def _pair_collision(pf, pe, pi, link, counters, accum, pairs, prm, i, j, s):
 
 @kernel
 def _wall_collision(pf, pe, pi, link, counters, accum, prm, i, code, s):
-    stream(pf, i, s)
+    _move(pf, pi, prm, i, s)
     axis = 0 if (code == WALL_XLO or code == WALL_XHI) else 1
     u = pf[i, UX + axis]
     outward = u > 0.0 if (code == WALL_XHI or code == WALL_ZHI) else u < 0.0
@@ -174,6 +405,9 @@ def _wall_collision(pf, pe, pi, link, counters, accum, prm, i, code, s):
 
 @kernel
 def _crossing(pf, pe, pi, cal, head, link, large_ids, counters, prm, i, s):
+    if _exact(prm):
+        _crossing_exact(pf, pe, pi, cal, head, link, large_ids, counters, prm, i, s)
+        return
     stream(pf, i, s)
     d = pi[i, CROSS_DIR]
     move_to_neighbour(pf, pi, head, link, prm, i, d)
@@ -185,16 +419,19 @@ def _crossing(pf, pe, pi, cal, head, link, large_ids, counters, prm, i, s):
 def _kick(pf, pe, pi, head, link, large_ids, counters, accum, prm, i, s, rng):
     """Stochastic kick started by i; returns the pair-kick partner (-1 for a single kick)."""
     j = -1
-    stream(pf, i, s)
+    _move(pf, pi, prm, i, s)
     dpx = prm.kick_amplitude * rng.standard_normal()
     dpz = prm.kick_amplitude * rng.standard_normal()
     accum[F_KICK_ENERGY] += apply_impulse(pf, pe, link, prm, i, s, dpx, dpz)
     counters[C_KICKS] += 1
     if prm.kick_mode == 2:
+        if _exact(prm):
+            for q in large_ids:  # the partner search reads positions along straight lines
+                _move(pf, pi, prm, q, s)
         j, fallback = choose_partner(pf, pi, head, link, large_ids, prm, i, s, rng)
         if fallback:
             counters[C_KICK_FALLBACK] += 1
-        stream(pf, j, s)
+        _move(pf, pi, prm, j, s)
         accum[F_KICK_ENERGY] += apply_impulse(pf, pe, link, prm, j, s, -dpx, -dpz)
     pe[i, KICK_T] += prm.kick_mean_interval * rng.standard_exponential()
     pe[i, KICK_S] = s_of_t(pe[i, KICK_T], prm.gamma)
@@ -261,7 +498,7 @@ def advance(w, prm, rng, s_end, max_events, watch_events, max_event_rate):
                     prefetch_row(pi, j)
                 if link[j, COUNT] != pi[i, PCOUNT]:
                     counters[C_STALE] += 1
-                    stream(pf, i, s)
+                    _move(pf, pi, prm, i, s)
                 else:
                     _pair_collision(pf, pe, pi, link, counters, accum, pairs, prm, i, j, s)
                     b = j
@@ -302,7 +539,7 @@ def rebase(w, prm, s_e):
     t_e = t_of_s(s_e, prm.gamma)
     n = pf.shape[0]
     for i in range(n):
-        stream(pf, i, s_e)
+        _move(pf, w.pi, prm, i, s_e)  # a forced particle's u(s_e) includes the force
         pf[i, UX] *= f
         pf[i, UZ] *= f
         pf[i, SCLOCK] = 0.0
@@ -321,6 +558,10 @@ def rebase(w, prm, s_e):
         pe[i, FORCE_S] = s_of_t(pe[i, FORCE_T], prm.gamma)
         calendar.set_leaf(w.cal, i, _earliest(pe, i))
     calendar.build(w.cal, n)
+    if _exact(prm):  # the impulse F t of the exact force over the epoch just ended
+        for j in w.large_ids:
+            w.accum[F_FORCE_IMPULSE_X] += prm.exact_force_x * t_e
+            w.accum[F_FORCE_IMPULSE_Z] += prm.exact_force_z * t_e
 
 
 @kernel

@@ -26,7 +26,8 @@ from collections import namedtuple
 import numpy as np
 
 # Version of this layout; stored in checkpoints, which only resume under the same layout.
-LAYOUT_VERSION = 3
+# 4: Params.exact_force_x/z (the exact constant force on the large particles).
+LAYOUT_VERSION = 4
 
 # --- pf columns (float64, 64-byte rows): everything a neighbour test or a collision reads.
 # Kept to one cache line per disk so that the hot data of N = 20000 disks (1.3 MB) fits L2.
@@ -146,6 +147,9 @@ Params = namedtuple(
         "kick_mean_interval",  # mean time between kicks a particle starts [time]
         "kick_range",          # pair kicks: partner gap (r - sigma) below this [R_s]
         "force_interval",      # Delta t between force kicks (Eq. 3) [time]
+        "exact_force_x",       # force_model = "exact": the constant force on every large
+        "exact_force_z",       # particle [m_s R_s/time^2], integrated exactly between events
+                               # (dynamics.forced_*); 0, 0: none or force kicks
         "prefetch",            # cache prefetches (prefetch_level): 0 none, 1 event rows,
                                # the next event's rows and the calendar path, 2 also cell
                                # blocks; no effect on results
