@@ -23,22 +23,24 @@ from evmd.io.runfile import RunData
 from evmd.operations.sampler import ObservableRecorder
 
 EVMD = [sys.executable, "-m", "evmd"]
-DRIVEN = {  # kicks and an intruder with force on, in each case
+DRIVEN = {  # kicks and an intruder with force kicks on, in each case (their events load the
+    # event loop, which the progress and kill tests rely on)
     "single-periodic-x": {
         "system": {"n": 120, "packing_fraction": 0.5, "boundary": "periodic-x"},
         "dynamics": {"restitution": 0.9, "friction": 1.0},
         "driving": {"kind": "single"},
-        "intruder": {"enabled": True, "force": 5.0}},
+        "intruder": {"enabled": True, "force": 5.0, "force_model": "kicks"}},
     "pair-walls": {
         "system": {"n": 120, "packing_fraction": 0.5, "boundary": "walls"},
         "dynamics": {"restitution": 0.9, "friction": 0.0},
         "driving": {"kind": "pair"},
-        "intruder": {"enabled": True, "force": 5.0}},
+        "intruder": {"enabled": True, "force": 5.0, "force_model": "kicks"}},
     "pair-periodic-x-long-samples": {  # sample interval > 1/gamma: epochs split at 1/gamma
         "system": {"n": 120, "packing_fraction": 0.4, "boundary": "periodic-x"},
         "dynamics": {"restitution": 0.8, "friction": 2.0},
         "driving": {"kind": "pair"},
-        "intruder": {"enabled": True, "force": 2.0, "position": "left"}},
+        "intruder": {"enabled": True, "force": 2.0, "position": "left",
+                     "force_model": "kicks"}},
 }
 
 

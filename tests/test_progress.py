@@ -17,7 +17,7 @@ from evmd.operations.sampler import ObservableRecorder
 
 CFG = {"system": {"n": 80, "packing_fraction": 0.4, "boundary": "periodic-x"},
        "dynamics": {"restitution": 0.9, "friction": 1.0},
-       "intruder": {"enabled": True, "force": 4.0},
+       "intruder": {"enabled": True, "force": 4.0, "force_model": "kicks"},  # events
        "run": {"duration": 1.0, "sample_interval": 0.1}}
 LINE = re.compile(r"^evmd: t = ([0-9.e+-]+) / 1 \(([0-9.]+)%\), (\d+) events, [0-9.e+-]+ "
                   r"events/s, (ETA (\d+|-) s|done in [0-9.]+ s)$")

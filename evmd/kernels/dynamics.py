@@ -19,7 +19,9 @@ Friction enters only at three places, all here:
 Epochs: the Python driver restarts s at 0 every so often (``rebase`` in engine.py), so s stays
 in [0, 1/gamma) with full precision, and u stays within a factor e of v.
 
-A different dynamics (e.g. an exact constant force) is a new module with these names.
+The exact constant force on the large particles (the intruder, force_model = "exact") has its
+primitives here too (the forced_* section below): streaming, position extrapolation, wall and
+cell-crossing times, pair contact times; engine.py's exact-force branches only call them.
 """
 
 import math
