@@ -406,7 +406,7 @@ def _clear_of(px, pz, ux, uz, wx, wz, sigma):
             and _seg_dist2(px, pz, wx, wz) > s2 and _seg_dist2(px + ux, pz + uz, wx, wz) > s2)
 
 
-@kernel
+@kernel(inline=True)
 def forced_pair_tau(dx, dz, vx, vz, ax, az, sigma, gamma, lam_max):
     """First real time tau [time] before the horizon at which two disks, relative position (dx, dz),
     true relative velocity (vx, vz) and relative acceleration (ax, az) (constant forces, common
@@ -428,6 +428,13 @@ def forced_pair_tau(dx, dz, vx, vz, ax, az, sigma, gamma, lam_max):
         if _clear_of(dx, dz, vx * lam_max, vz * lam_max, ax * bm, az * bm, sigma):
             return INF
         tau_max = t_of_s(lam_max, gamma)
+    return _forced_pair_search(dx, dz, vx, vz, ax, az, sigma, gamma, tau_max)
+
+
+@kernel
+def _forced_pair_search(dx, dz, vx, vz, ax, az, sigma, gamma, tau_max):
+    """The conservative advancement of forced_pair_tau (not inlined: most calls are rejected
+    before it)."""
     sig2 = sigma * sigma
     d2 = dx * dx + dz * dz
     vn = math.sqrt(vx * vx + vz * vz)

@@ -176,7 +176,7 @@ def _store_collision_s(pe, pi, link, i, sc, bestj):
     pi[i, PCOUNT] = link[bestj, COUNT] if bestj >= 0 else 0
 
 
-@kernel
+@kernel(inline=True)
 def _scan_large_exact(pf, pe, large_ids, prm, i, s, xi, zi, uxi, uzi, axi, azi, ri, cap_s):
     """Earliest contact (absolute s, partner) of particle i, at (xi, zi) with scaled velocity
     (uxi, uzi) and acceleration (axi, azi) at s, with the (forced) large particles.
