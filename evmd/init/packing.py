@@ -65,6 +65,8 @@ def _growth_world(pos, vel, radii, masses, pinned, large, box, w_min):
     win = cell_windows(radii, large, box, ncx, ncz, w_min, "the compression, on a periodic axis,")
     w = new_world(pos, vel, radii, masses, ncx * ncz, large,
                   inv_masses=np.where(pinned, 0.0, 1.0 / masses))
+    for col in (L.COLL_S, L.CROSS_S, L.KICK_S, L.FORCE_S):  # none scheduled in the growth
+        w.pe[:, col] = np.inf
     cells = dict(lx=float(box.lx), lz=float(box.lz), periodic_x=bool(box.periodic_x),
                  periodic_z=bool(box.periodic_z), ncx=int(ncx), ncz=int(ncz),
                  wx=float(box.lx / ncx), wz=float(box.lz / ncz), winx=win[0], winz=win[1],

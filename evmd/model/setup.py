@@ -110,7 +110,7 @@ def derive(cfg: Config, state: State) -> Derived:
     if kind != "none" and p_dr == 0.0:
         kind = "none"
     it = cfg.intruder
-    if it.enabled and it.force != 0.0:
+    if it.enabled and it.force != 0.0 and it.force_model == "kicks":
         force_dt = 1e-4 / omega if it.kick_interval == "auto" else float(it.kick_interval)
     else:
         force_dt = math.inf
@@ -219,11 +219,17 @@ def kick_mean_interval(der: Derived) -> float:
     return (1.0 if mode == 1 else 2.0) / der.kick_frequency if mode else math.inf
 
 
-def engine_params(cfg: Config, der: Derived, box) -> Params:
-    """The kernels' scalar parameters for ``cfg`` and its ``Derived`` (prefetch 0; the level
-    is chosen per machine by ``with_prefetch``)."""
+def engine_params(cfg: Config, der: Derived, box, n_large: int) -> Params:
+    """The kernels' scalar parameters for ``cfg`` and its ``Derived`` with ``n_large`` large
+    particles (prefetch 0; the level is chosen per machine by ``with_prefetch``)."""
     d = cfg.dynamics
     tc, vg = guard_settings(cfg)
+    # force_model "exact": the force on the large particles (the intruder) is integrated
+    # exactly between events (no force kicks: der.force_interval is inf)
+    exact_fx = 0.0
+    if (cfg.intruder.enabled and cfg.intruder.force_model == "exact" and n_large
+            and not math.isfinite(der.force_interval)):
+        exact_fx = float(cfg.intruder.force)
     return Params(
         gamma=float(d.friction), restitution=float(d.restitution),
         wall_restitution=float(d.wall_restitution), lx=float(box.lx),
@@ -235,7 +241,7 @@ def engine_params(cfg: Config, der: Derived, box) -> Params:
         kick_mode=KICK_MODES[der.kick_kind], kick_amplitude=float(der.kick_amplitude),
         kick_mean_interval=float(kick_mean_interval(der)),
         kick_range=float(cfg.driving.kick_range), force_interval=float(der.force_interval),
-        prefetch=0)
+        exact_force_x=exact_fx, exact_force_z=0.0, prefetch=0)
 
 
 def with_prefetch(params, world: World):
@@ -249,7 +255,7 @@ def new_world(positions, velocities, radii, masses, ncells: int, large, inv_mass
     """The kernels' arrays for N particles, cache-line aligned, with no event scheduled yet.
 
     positions [R_s] and velocities [R_s/time] (N, 2) at clock 0; radii [R_s]; masses [m_s];
-    ``ncells`` cells in the grid; ``large`` (N,) bool: kept out of the cell lists (the
+    ``ncells`` cells in the grid; the event times in rescaled time are 0 until predicted; ``large`` (N,) bool: kept out of the cell lists (the
     intruder); ``inv_masses`` [1/m_s] default 1/masses (0 pins a particle); ``species``,
     ``image`` default 0; ``kickable`` default False; ``force`` (N, 2) [m_s R_s/time^2]
     default none (a (1, 2) zero array)."""
@@ -260,14 +266,10 @@ def new_world(positions, velocities, radii, masses, ncells: int, large, inv_mass
     pf[:, L.UX:L.UZ + 1] = velocities
     pf[:, L.RADIUS] = radii
     pf[:, L.INV_MASS] = 1.0 / np.asarray(masses) if inv_masses is None else inv_masses
-    pe = L.rows(n, L.NE, np.float64)
+    pe = L.rows(n, L.NE, np.float64)  # event times in s 0 until predicted (engine.start)
     pe[:, L.LAST_COLL] = -np.inf
-    pe[:, L.COLL_S] = np.inf
-    pe[:, L.CROSS_S] = np.inf
     pe[:, L.KICK_T] = np.inf
-    pe[:, L.KICK_S] = np.inf
     pe[:, L.FORCE_T] = np.inf
-    pe[:, L.FORCE_S] = np.inf
     pe[:, L.MASS] = masses
     pi = L.rows(n, L.NI, L.WORLD_DTYPES["pi"])
     if species is not None:
@@ -301,7 +303,7 @@ def build_engine(cfg: Config, der: Derived, state: State, rng) -> tuple[World, P
         force[large, 0] = cfg.intruder.force
         if not cfg.driving.kick_intruder:
             kickable[large] = False
-    prm = engine_params(cfg, der, state.box)
+    prm = engine_params(cfg, der, state.box, int(large.sum()))
     w = new_world(state.positions, state.velocities, state.radii, state.masses,
                   der.ncx * der.ncz, large, species=state.species, image=state.image,
                   kickable=kickable, force=force)
