@@ -163,9 +163,11 @@ def prefetch_block(pf, pi, head, prm, i):
 @kernel(inline=True)
 def scan_block(pf, pi, head, link, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, best, bestj, pair_delay):
     """Earliest contact of disk i (streamed to s) with the disks of a block of cells (ranges
-    from cell_range / new_strip). ``pair_delay(pf, prm, j, s, xi, zi, uxi, uzi, ri)`` is the
-    dynamics' contact-delay primitive (engine: rescaled free flight, growth: growing disks);
-    numba specialises and inlines it per caller."""
+    from cell_range / new_strip). ``pair_delay(pf, prm, j, s, xi, zi, uxi, uzi, ri, best)``
+    is the dynamics' contact-delay primitive (engine: rescaled free flight, growth: growing disks);
+    numba specialises and inlines it per caller. It is also given ``best``, the earliest
+    contact so far, and may return inf for a pair that cannot come before it (the result
+    only has to compare with ``best`` as the exact delay does)."""
     xi = pf[i, X]
     zi = pf[i, Z]
     uxi = pf[i, UX]
@@ -181,7 +183,7 @@ def scan_block(pf, pi, head, link, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, best, 
             j = head[cx + prm.ncx * cz]
             while j >= 0:
                 if j != i:
-                    d = pair_delay(pf, prm, j, s, xi, zi, uxi, uzi, ri)
+                    d = pair_delay(pf, prm, j, s, xi, zi, uxi, uzi, ri, best)
                     if d < best:
                         best = d
                         bestj = j
@@ -212,7 +214,8 @@ def scan_large(pf, large_ids, prm, i, s, best, bestj, pair_delay):
     than in the minimum image of their last test."""
     for j in large_ids:
         if j != i:
-            d = pair_delay(pf, prm, j, s, pf[i, X], pf[i, Z], pf[i, UX], pf[i, UZ], pf[i, RADIUS])
+            d = pair_delay(pf, prm, j, s, pf[i, X], pf[i, Z], pf[i, UX], pf[i, UZ], pf[i, RADIUS],
+                           best)
             if d < best:
                 best = d
                 bestj = j

@@ -114,6 +114,40 @@ def pair_contact_ds(dx, dz, dux, duz, sigma):
     return ds if (b < 0.0) & (disc > 0.0) else INF
 
 
+# Relative slack of the division-free bound in pair_contact_ds_before: covers the two
+# roundings of the bound's products, so a pair it drops could not have come first.
+_BOUND_SLACK = 1.0 + 2.0 ** -40
+
+
+@kernel(inline=True)
+def pair_contact_ds_before(dx, dz, dux, duz, sigma, best):
+    """pair_contact_ds(dx, dz, dux, duz, sigma) if that can be < best, else inf [time, rescaled].
+
+    The prediction keeps the earliest contact of a disk with its neighbours, so a pair that
+    cannot beat the earliest so far (``best``) needs no root: it returns inf before any sqrt
+    or division when the pair recedes (b = dr.du >= 0) or when the cheap bound
+    ds >= c / (-2 b) >= best holds (for c >= 0 the root's denominator q = sqrt(b^2 - a c) - b
+    is at most -2 b, also in floating point). Whatever it returns, ``result < best`` is
+    exactly ``pair_contact_ds(...) < best``, and a result < best is bitwise pair_contact_ds's:
+    a scan that keeps the first strictly earlier neighbour picks the same partner at the
+    same time. The bound is used only where its products are far from underflow (|b| and
+    -2 b best above 1e-280), where the rounding argument holds.
+
+    Most neighbours are dropped (they recede, or lie farther out than the best so far), so
+    the one branch is mostly taken and well predicted, unlike a branch on b alone.
+    """
+    b = dx * dux + dz * duz
+    c = dx * dx + dz * dz - sigma * sigma
+    bound = -2.0 * b * best * _BOUND_SLACK
+    if (b >= 0.0) | ((c > bound) & (bound > 1e-280) & (b < -1e-280)):
+        return INF
+    a = dux * dux + duz * duz
+    disc = b * b - a * c
+    q = max(math.sqrt(max(disc, 0.0)) - b, 1e-300)  # >= -b > 0 whenever the result is used
+    ds = max(c / q, 0.0)
+    return ds if disc > 0.0 else INF
+
+
 @kernel(inline=True)
 def wall_contact_ds(x, u, radius, length):
     """Rescaled time until a disk at coordinate x with scaled velocity u touches the wall at

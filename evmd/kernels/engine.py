@@ -26,7 +26,9 @@ from .cells import (
     scan_large, scan_neighbours, strip_of,
 )
 from .driving import apply_impulse, choose_partner
-from .dynamics import decay, event_s, pair_contact_ds, s_of_t, stream, t_of_s, wall_contact_ds
+from .dynamics import (
+    decay, event_s, pair_contact_ds_before, s_of_t, stream, t_of_s, wall_contact_ds,
+)
 from .interactions import collide, wall_restitution_for
 from .layout import (
     C_COLLISIONS, C_CROSSINGS, C_EVENTS, C_FORCE_KICKS, C_GUARDED, C_KICK_FALLBACK, C_KICKS,
@@ -43,13 +45,15 @@ INF = np.inf
 
 # ----------------------------------------------------------------------------- prediction
 @kernel(inline=True)
-def _pair_ds(pf, prm, j, s, xi, zi, uxi, uzi, ri):
+def _pair_ds(pf, prm, j, s, xi, zi, uxi, uzi, ri, best):
     """Contact delay (rescaled) of a disk at (xi, zi) with scaled velocity (uxi, uzi) and
-    radius ri at time s with disk j (extrapolated to s)."""
+    radius ri at time s with disk j (extrapolated to s); inf if it cannot be < best
+    (dynamics.pair_contact_ds_before)."""
     dsj = s - pf[j, SCLOCK]
     dx = minimum_image(xi - (pf[j, X] + pf[j, UX] * dsj), prm.lx, prm.periodic_x)
     dz = minimum_image(zi - (pf[j, Z] + pf[j, UZ] * dsj), prm.lz, prm.periodic_z)
-    return pair_contact_ds(dx, dz, uxi - pf[j, UX], uzi - pf[j, UZ], ri + pf[j, RADIUS])
+    return pair_contact_ds_before(dx, dz, uxi - pf[j, UX], uzi - pf[j, UZ], ri + pf[j, RADIUS],
+                                  best)
 
 
 @kernel(inline=True)

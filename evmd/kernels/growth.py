@@ -126,7 +126,8 @@ def scale_at(gp, t):
 
 # ----------------------------------------------------------------------------- prediction
 @kernel(inline=True)
-def _pair_dt(pf, gp, j, t, xi, zi, uxi, uzi, ri):
+def _pair_dt(pf, gp, j, t, xi, zi, uxi, uzi, ri, best):
+    """Contact delay of a growing disk with disk j (``best``, the earliest so far, unused)."""
     xj, zj = position_at(pf, j, t)
     dx = minimum_image(xi - xj, gp.lx, gp.periodic_x)
     dz = minimum_image(zi - zj, gp.lz, gp.periodic_z)
