@@ -25,7 +25,7 @@ import numpy as np
 from evmd.config import Config, ConfigError, as_config
 from evmd.interrupt import InterruptGuard
 from evmd.io.checkpoint import check_layout
-from evmd.kernels import calendar, engine
+from evmd.kernels import calendar, engine, tuning
 from evmd.kernels import layout as L
 from evmd.kernels.dynamics import s_of_t
 from evmd.kernels.layout import ST_BUDGET, ST_DONE, ST_NAN, ST_WATCHDOG, Params, World
@@ -270,7 +270,7 @@ class Simulation:
             large_ids=np.flatnonzero(large).astype(np.int64), force=force,
             counters=np.zeros(L.N_COUNTERS, dtype=np.int64), accum=np.zeros(L.N_ACCUMULATORS),
             pairs=np.zeros((L.N_SPECIES, L.N_SPECIES), dtype=np.int64))
-        self.prm = self.prm._replace(prefetch=int(L.prefetch_level(self.w)))
+        self.prm = self.prm._replace(prefetch=tuning.prefetch_level(self.w, self.prm))
         engine.start(self.w, self.prm)
 
     # ------------------------------------------------------------------ state access
@@ -544,7 +544,7 @@ class Simulation:
         for name, make in L.DERIVED_ARRAYS.items():
             arrays[name] = make(arrays)
         sim.w = World(**arrays)
-        sim.prm = sim.prm._replace(prefetch=int(L.prefetch_level(sim.w)))
+        sim.prm = sim.prm._replace(prefetch=tuning.prefetch_level(sim.w, sim.prm, started=True))
         sim._operations = []
         sim.wall_seconds = float(ckpt["wall_seconds"])
         sim._warm = False
