@@ -130,16 +130,19 @@ def pair_contact_ds_before(dx, dz, dux, duz, sigma, best):
     is at most -2 b, also in floating point). Whatever it returns, ``result < best`` is
     exactly ``pair_contact_ds(...) < best``, and a result < best is bitwise pair_contact_ds's:
     a scan that keeps the first strictly earlier neighbour picks the same partner at the
-    same time. The bound is used only where its products are far from underflow (|b| and
-    -2 b best above 1e-280), where the rounding argument holds.
+    same time. Floors of 1e-280 on |b| and on the bound keep the rounding argument valid
+    near underflow.
 
     Most neighbours are dropped (they recede, or lie farther out than the best so far), so
     the one branch is mostly taken and well predicted, unlike a branch on b alone.
     """
     b = dx * dux + dz * duz
     c = dx * dx + dz * dz - sigma * sigma
-    bound = -2.0 * b * best * _BOUND_SLACK
-    if (b >= 0.0) | ((c > bound) & (bound > 1e-280) & (b < -1e-280)):
+    # q <= 2 max(-b, 1e-280) (also with q's floor 1e-300), so c > 2 max(-b, 1e-280) best
+    # implies ds >= best; the floor 1e-280 on the product keeps its rounding relative
+    bound = max(-2.0 * min(b, -1e-280) * best * _BOUND_SLACK, 1e-280)
+    bound = -INF if b >= 0.0 else bound  # a select: one branch below, mostly taken
+    if c > bound:
         return INF
     a = dux * dux + duz * duz
     disc = b * b - a * c
