@@ -159,12 +159,24 @@ def measure_engine_levels(world, prm, started, rounds=ROUNDS, events=None):
     events = int(events or max(MIN_EVENTS, n // 4))
     watch = np.iinfo(np.int64).max
 
+    # with friction, stay in epochs as Simulation.run does (decay(s) -> 0 near s = 1/gamma)
+    s_end = 0.5 / prm.gamma if prm.gamma > 0 else np.inf
+
     def chunk(level):
         p = prm._replace(prefetch=level)
+        left = events
         t0 = time.process_time()
-        status, _, done = engine.advance(w, p, rng, np.inf, events, watch, np.inf)
+        idle = 0
+        while left > 0 and idle < 2:
+            status, _, done = engine.advance(w, p, rng, s_end, left, watch, np.inf)
+            left -= done
+            idle = idle + 1 if done == 0 else 0
+            if status == L.ST_DONE and s_end < np.inf:
+                engine.rebase(w, p, s_end)  # a new epoch, as Simulation.run starts one
+            elif status != L.ST_BUDGET:
+                break
         dt = time.process_time() - t0
-        return done / dt if dt > 0 and done > 0 else 0.0
+        return (events - left) / dt if dt > 0 and left < events else 0.0
 
     chunk(0)  # compile or load advance, and leave the start state
     rates = {lev: [] for lev in LEVELS}
