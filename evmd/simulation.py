@@ -357,7 +357,7 @@ class Simulation:
         world = restore_world(ckpt["world"])
         # prefetching depends on the machine resumed on, not on the run (results are the same)
         params = with_prefetch(engine_params(stored_cfg, derived, box, len(world.large_ids)),
-                               world)
+                               world, started=True)
         loop = EventLoop(world, params, rng, float(ckpt["time"]), box,
                          cfg.run.watchdog_factor * derived.expected_event_rate,
                          watchdog_hint(cfg))

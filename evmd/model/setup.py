@@ -18,7 +18,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from evmd.config import Config, ConfigError
-from evmd.kernels import calendar
+from evmd.kernels import calendar, tuning
 from evmd.kernels import layout as L
 from evmd.kernels.dynamics import s_of_t
 from evmd.kernels.layout import Params, World
@@ -244,10 +244,11 @@ def engine_params(cfg: Config, der: Derived, box, n_large: int) -> Params:
         exact_force_x=exact_fx, exact_force_z=0.0, prefetch=0)
 
 
-def with_prefetch(params, world: World):
+def with_prefetch(params, world: World, started: bool = False):
     """``params`` with the prefetch level for this machine and system size (speed only: the
-    results are the same at every level)."""
-    return params._replace(prefetch=int(L.prefetch_level(world)))
+    results are the same at every level): measured at first use and cached with the kernels
+    (kernels/tuning.py); ``started``: the world's events are already predicted."""
+    return params._replace(prefetch=int(tuning.prefetch_level(world, params, started)))
 
 
 def new_world(positions, velocities, radii, masses, ncells: int, large, inv_masses=None,
