@@ -16,21 +16,10 @@ from __future__ import annotations
 
 import argparse
 import os
-import subprocess
 import time
 
+from _host import cpu_model
 from evmd import Simulation
-
-
-def cpu_model():
-    try:
-        out = subprocess.run(["lscpu"], capture_output=True, text=True).stdout
-        for line in out.splitlines():
-            if line.startswith("Model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return "unknown"
 
 
 def config(n, force, model, eta=0.8):

@@ -12,31 +12,16 @@ import sys
 import h5py
 import numpy as np
 import pytest
-from typer.testing import CliRunner
 
 import evmd
-from evmd.cli import app
 from evmd.io.runfile import RunData, RunFile
 from evmd.operations.sampler import Sampler
+from tests.test_cli_errors import assert_user_error as one_error_line, invoke
 
 EVMD = [sys.executable, "-m", "evmd"]
 SMALL = {"system": {"n": 40, "packing_fraction": 0.3},
          "dynamics": {"restitution": 0.9, "friction": 1.0},
          "run": {"duration": 0.4, "sample_interval": 0.1}}
-
-
-def invoke(args):
-    return CliRunner().invoke(app, [str(a) for a in args])
-
-
-def one_error_line(res, *needles):
-    assert res.exit_code == 2, (res.exit_code, res.stdout, res.stderr)
-    lines = res.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("evmd: error: "), res.stderr
-    assert "Traceback" not in res.stderr + res.stdout
-    for n in needles:
-        assert n in lines[0], (n, lines[0])
-    return lines[0]
 
 
 def run_with_samples(out, n_samples: int):
