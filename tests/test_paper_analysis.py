@@ -351,3 +351,66 @@ def test_intruder_velocity_lab_and_relative():
     assert I.relative_velocity(obs, 4.0, 800.0).mean == pytest.approx(1.5)
     with pytest.raises(ValueError, match="samples"):
         I.intruder_velocity(obs, 20.0)
+
+
+def test_pooled_sem_reproduces_an_exact_error_model():
+    """Sems that follow var = a + b v^2 exactly are returned unchanged (the fit of the model
+    is exact, to round-off), at any member count."""
+    v = 0.1 * np.logspace(0, 3, 7) ** 0.8
+    n = np.array([4, 4, 3, 4, 4, 2, 4])
+    a, b = 0.02, 3e-4
+    s = np.sqrt((a + b * v**2) / n)
+    assert R.pooled_sem(v, s, n) == pytest.approx(s, rel=1e-9)
+
+
+def test_pooled_sem_does_not_trust_a_lucky_point():
+    """One point whose 4 members happened to agree (sem 10x below the six others, which all
+    have 0.1) gets a sem near its neighbours' back: the model is fitted to all seven
+    variances, so the lucky one moves it by at most its 1/7 share (the constant fit gives
+    sqrt(6/7) 0.1 = 0.093 everywhere)."""
+    v = 0.1 * np.logspace(0, 3, 7)
+    s = np.full(7, 0.1)
+    s[2] = 0.01
+    out = R.pooled_sem(v, s, 4)
+    assert 0.1 * 0.65 < out[2] < 0.1 * 1.35
+    assert np.all(np.abs(out / 0.1 - 1) < 0.35)
+
+
+def test_member_mobility_is_the_mean_of_the_member_slopes(rng):
+    """With every member at every force the mean is the weighted slope of the mean points
+    (the identity of a linear estimator) and the sem is that of the K slopes, each computed
+    here independently by a weighted least-squares fit through the origin."""
+    f = np.array([1.0, 3.0, 10.0, 30.0])
+    s = np.array([0.1, 0.1, 0.12, 0.2])
+    V = 0.2 * f + rng.normal(0, 0.1, (5, 4))
+    est = R.member_mobility(f, V, s, f_max=30.0)
+    slopes = [fits.weighted_least_squares(f[:, None], vk, s).coef[0] for vk in V]
+    assert est.mean == pytest.approx(np.mean(slopes), rel=1e-12)
+    assert est.sem == pytest.approx(np.std(slopes, ddof=1) / np.sqrt(5), rel=1e-12)
+    whole = fits.weighted_least_squares(f[:, None], V.mean(0), s)
+    assert est.mean == pytest.approx(whole.coef[0], rel=1e-12)
+    assert R.member_mobility(f, V, s, f_max=3.0).mean == pytest.approx(
+        np.mean([fits.weighted_least_squares(f[:2, None], vk[:2], s[:2]).coef[0]
+                 for vk in V]), rel=1e-12)
+
+
+def test_member_mobility_covers_under_common_random_numbers(rng):
+    """Members that share their seed across forces: v_k(F) = (mu + d_k) F + noise, with a
+    member offset d_k common to all forces (the correlation of a campaign's members). Over
+    2000 trials of K = 4 members the member-slope interval mu +- sem covers the truth at the
+    Student-t rate for 3 dof, 0.609, within 4 binomial sd (0.011 each); the fit of the mean
+    points with the points' own sems, which takes them as independent, covers far less."""
+    f = np.array([1.0, 3.16, 10.0, 31.6, 100.0])
+    mu, trials, k = 0.1, 2000, 4
+    hit_m = hit_f = 0
+    for _ in range(trials):
+        V = (mu + rng.normal(0, 0.01, (k, 1))) * f + rng.normal(0, 0.05, (k, len(f)))
+        s_pts = V.std(0, ddof=1) / np.sqrt(k)
+        est = R.member_mobility(f, V, np.full(len(f), 0.05), f_max=100.0)  # fixed weights
+        hit_m += abs(est.mean - mu) < est.sem
+        fit = R.linear_mobility(f, V.mean(0), s_pts)
+        hit_f += abs(fit.mobility.mean - mu) < fit.mobility.sem
+    p_t = 2 * stats.t.cdf(1.0, k - 1) - 1
+    sd = math.sqrt(p_t * (1 - p_t) / trials)
+    assert abs(hit_m / trials - p_t) < 4 * sd, hit_m / trials
+    assert hit_f / trials < p_t - 10 * sd, hit_f / trials

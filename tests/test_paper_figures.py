@@ -123,7 +123,7 @@ def test_fig4_mobility_and_inset(tmp_path, rng):
         mu, sem = float(r["mobility"]), float(r["mobility_sem"])
         assert abs(mu - MU[float(r["packing_fraction"])]) < 4 * sem
         assert r["linear"] == "True"
-    ins = _read(out.csv[1])
+    ins = _read(next(c for c in out.csv if c.name.endswith("_inset.csv")))
     assert [float(r["intruder_x"]) for r in ins] == pytest.approx(list(3.0 + 2 * t))
     assert out.png.exists()
 

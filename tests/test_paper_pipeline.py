@@ -40,25 +40,37 @@ def fig3(tmp_path_factory):
 
 def test_fig3_quick_mobility_is_the_weighted_slope_of_the_plotted_points(fig3):
     """The mobility in result.json is the weighted least-squares slope through the origin of
-    the plotted v(F) points of its linear regime, recomputed here from the CSV:
-    mu = sum(F v / s^2) / sum(F^2 / s^2), sem = 1 / sqrt(sum(F^2 / s^2))."""
+    the plotted v(F) points of its linear regime with the error model's sems s, recomputed
+    here from the CSVs: mu = sum(F v / s^2) / sum(F^2 / s^2); its sem is that of the same
+    slope of each member's own velocities (fig3_members.csv), std(mu_k)/sqrt(K)."""
     out, res = fig3
     exp = experiment("fig3", "quick")
     assert res["cost"]["runs"] == exp.runs and res["cost"]["cpu_seconds"] > 0
     rows = _csv(out / "fig3" / "fig3.csv")
+    members = _csv(out / "fig3" / "fig3_members.csv")
     assert len(rows) == len(exp.points())
+    assert len(members) == exp.runs
     assert all(int(r["members"]) == exp.members for r in rows)
     for eta, fit in res["data"]["fits"].items():
         lin = fit["linear"]
         pts = [r for r in rows if float(r["packing_fraction"]) == float(eta)
                and float(r["force"]) <= lin["f_max"]]
         f, v, s = (np.array([float(r[k]) for r in pts]) for k in ("force", "velocity",
-                                                                    "velocity_sem"))
+                                                                    "velocity_sem_model"))
         assert len(f) == lin["n"]
         w = f**2 / s**2
         assert lin["mobility"]["mean"] == pytest.approx(np.sum(f * v / s**2) / np.sum(w),
                                                         rel=1e-9)
-        assert lin["mobility"]["sem"] == pytest.approx(1 / np.sqrt(np.sum(w)), rel=1e-9)
+        mem = [r for r in members if float(r["packing_fraction"]) == float(eta)
+               and float(r["force"]) <= lin["f_max"]]
+        slopes = []
+        for k in sorted({r["member"] for r in mem}):
+            fk, vk, sk = (np.array([float(r[c]) for r in mem if r["member"] == k])
+                          for c in ("force", "velocity", "velocity_sem_model"))
+            slopes.append(np.sum(fk * vk / sk**2) / np.sum(fk**2 / sk**2))
+        assert len(slopes) == exp.members
+        assert lin["mobility"]["sem"] == pytest.approx(
+            np.std(slopes, ddof=1) / np.sqrt(len(slopes)), rel=1e-9)
 
 
 def test_fig3_quick_again_reads_the_finished_members(fig3):

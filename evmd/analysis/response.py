@@ -19,6 +19,16 @@ are the ones the error bars imply, and chi^2 with its p-value tests the model.
   from the two (independent: disjoint points) fits; v_x = mu F_x, to be compared with the
   thermal velocity v_th = sqrt(2 T / m_0) (paper: ~0.7 at T = 1).
 * the paper's scaling (Fig. 5): v / v_dr against F / (v_dr^2 eta^(1/2)), v_dr = p_dr/m_eff.
+
+With few members per point (4 at the medium scale) each point's sem is itself uncertain by
+~40% (3 degrees of freedom), and a point whose members happen to agree gets a tiny sem and
+pulls a weighted fit. ``pooled_sem`` replaces the per-point sems of one state point by a
+smooth error model fitted to all of them, var(v) = a + b v^2 (thermal scatter plus a part
+growing with the drift). The members of one campaign share their seed and start state
+across forces (common random numbers), so the points of one state point are correlated and
+the fit's sem, which assumes independent points, is not the mobility's error:
+``member_mobility`` fits each member's own v_k(F) with the same weights and takes the mean
+and sem of the member slopes mu_k, which carries that correlation.
 """
 
 from __future__ import annotations
@@ -101,6 +111,60 @@ def linear_regime(force, v, v_sem, p_min: float = P_MIN, min_points: int = 2) ->
         if fit.linear:                                          # stop a greedy search early
             best = fit
     return best
+
+
+def pooled_sem(v, v_sem, members, iterations: int = 3) -> np.ndarray:
+    """The sem of each point from the error model var = a + b v^2 (a, b >= 0: a thermal
+    floor plus a scatter proportional to the drift; in the linear regime v ~ F, so this is
+    a + b' F^2) fitted to the member variances n_k sem_k^2 of all points of one state point
+    (module doc). ``v`` the ensemble means, ``members`` n_k per point (an int for all). The
+    fit weights each variance by the inverse square of the model (the variance of a sample
+    variance is 2 var^2/(n - 1)), iterated from an unweighted start. Returns
+    sqrt((a + b v^2)/n_k); the input sems where fewer than two points have a finite sem."""
+    from scipy.optimize import nnls
+
+    v = np.asarray(v, dtype=float)
+    s = np.asarray(v_sem, dtype=float)
+    n = np.broadcast_to(np.asarray(members, dtype=float), v.shape)
+    ok = np.isfinite(v) & np.isfinite(s) & (s > 0) & (n >= 2)
+    if ok.sum() < 2:
+        return s.copy()
+    var = n[ok] * s[ok] ** 2
+    X = np.c_[np.ones(ok.sum()), v[ok] ** 2]
+    w = np.sqrt((n[ok] - 1.0) / 2.0) / np.mean(var)
+    for _ in range(iterations + 1):
+        coef, _ = nnls(X * w[:, None], var * w)
+        model = X @ coef
+        if not np.all(model > 0):  # a = 0 and v = 0 somewhere: keep the previous weights
+            break
+        w = np.sqrt((n[ok] - 1.0) / 2.0) / model
+    model = coef[0] + coef[1] * v**2
+    good = np.isfinite(model) & (model > 0) & (n >= 1)
+    return np.where(good, np.sqrt(np.where(good, model, 1.0) / np.where(n >= 1, n, 1)), s)
+
+
+def member_mobility(force, velocities, v_sem, f_max: float) -> Estimate:
+    """The mobility's mean and error from the members' own slopes (module doc):
+    ``velocities`` (K members, n forces), nan where a member is missing; ``v_sem`` (n,) the
+    weights' sems (the error model's); the forces <= ``f_max``. mu_k = sum(F v_k/s^2) /
+    sum(F^2/s^2) over the forces member k has; mean and sem over the K members. With every
+    member at every force the mean equals the weighted fit of the ensemble-mean points."""
+    f = np.asarray(force, dtype=float)
+    v = np.atleast_2d(np.asarray(velocities, dtype=float))
+    s = np.asarray(v_sem, dtype=float)
+    if v.shape[1] != len(f) or len(s) != len(f):
+        raise ValueError(f"velocities must be (members, {len(f)}) and v_sem ({len(f)},); got "
+                         f"{v.shape} and {s.shape}")
+    use = (f <= f_max * (1 + 1e-12)) & np.isfinite(s) & (s > 0)
+    mus = []
+    for vk in v:
+        k = use & np.isfinite(vk)
+        if k.any():
+            w = f[k] ** 2 / s[k] ** 2
+            mus.append(float(np.sum(f[k] * vk[k] / s[k] ** 2) / np.sum(w)))
+    from evmd.analysis.statistics import ensemble_mean
+
+    return ensemble_mean(mus)
 
 
 @dataclass

@@ -10,8 +10,11 @@ function, and every assumption the paper leaves open.
     exp.check()             # every point validates (Config.from_dict + check_run_plan)
 
 Scales: ``paper`` is the paper's own protocol where it states one (N, box, parameters,
-forces; 100 start configurations in Sec. 4.2); ``medium`` keeps every parameter but N and
-the members, and is meant to run on one machine in hours; ``quick`` is small enough to run
+forces; 100 start configurations in Sec. 4.2); ``medium`` keeps every parameter but N, the
+members (8), the run lengths (5/gamma + 20 time units) and the force range (to 1e3: the
+small box heats up at larger forces), and runs on one 2-core machine in under an hour
+(docs/paper.md, the cost table);
+``quick`` is small enough to run
 in CI (about a minute per figure on one core, numba cache warm) and tests the pipeline, not
 the physics.
 
@@ -102,7 +105,7 @@ def _front_base(n: int, equilibration: float, duration: float) -> dict:
         "system": {"n": n},
         "dynamics": {"wall_restitution": 1.0},
         "driving": {"frequency": "enskog"},
-        "intruder": {"radius": 2.0, "mass": 4.0},
+        "intruder": {"radius": 2.0, "mass": 4.0, "force_model": "kicks"},
         "packing": {"equilibration": equilibration, "equilibration_dynamics": "run"},
         "run": {"equilibration": 0.0, "duration": duration, "sample_interval": 0.1},
         "output": {"trajectory_interval": 0.05},
@@ -110,6 +113,9 @@ def _front_base(n: int, equilibration: float, duration: float) -> dict:
 
 
 FRONT_ASSUMPTIONS = (
+    "the force is applied as the paper's kicks (intruder.force_model = 'kicks'): at gamma = 0 "
+    "the exact constant force presses the intruder onto the compacted fluid and the contact "
+    "chatters (docs/paper.md)",
     "walls reflect elastically (wall_restitution = 1: 'fixed walls, which reflect the "
     "particles elastically')",
     "gamma = 0: pair kicks of neighbours with equal and opposite momenta (Sec. 2), partners "
@@ -138,13 +144,17 @@ def _drag_base(n: int, restitution: float, temperature: float, equilibration: fl
         "system": {"n": n, "packing_fraction": 0.6},
         "dynamics": {"restitution": restitution},
         "driving": {"temperature": temperature},
-        "intruder": {"force": 1.0, "position": "center"},
+        "intruder": {"force": 1.0, "position": "center", "force_model": "kicks"},
         "packing": {"equilibration": compress_equilibration, "equilibration_dynamics": "run"},
         "run": {"equilibration": equilibration, "duration": duration, "sample_interval": 0.05},
     })
 
 
 DRAG_ASSUMPTIONS = (
+    "the force is applied as the paper's kicks F Delta t (intruder.force_model = 'kicks'): "
+    "under evmd's exact constant force a pressed intruder-disk contact can chatter (a "
+    "bouncing ball under a constant force, cut off only by the TC guard); at the medium "
+    "scale 2 of the first 120 members (eta 0.3, F = 31.6, eps 0.7) stopped at the watchdog",
     "aspect ratio 1:2 means Lx/Lz = 0.5 (x along the force, periodic; walls at z = 0, Lz)",
     "hard walls in z reflect elastically",
     "the intruder starts at the centre of the box",
@@ -161,21 +171,24 @@ DRAG_ASSUMPTIONS = (
 PAPER_ETAS = (0.3, 0.4, 0.5, 0.6, 0.7, 0.725, 0.75, 0.775, 0.8)
 PAPER_FORCES = tuple(float(f) for f in np.round(np.logspace(0, 5, 11), 6))
 MEDIUM_ETAS = (0.3, 0.5, 0.6, 0.7, 0.75, 0.8)
-MEDIUM_FORCES = (1.0, 3.16228, 10.0, 31.6228, 100.0, 1000.0, 10000.0, 100000.0)
+MEDIUM_FORCES = tuple(float(f) for f in np.round(np.logspace(0, 3, 7), 6))
+"""1 to 1e3, two per decade: in the N = 2000 box the intruder heats the fluid at F >= 1e4
+(measured at eta 0.8, eps 0.7: T = 2.3 at F = 1e3, 47 at 1e4), so the strong-force regime
+beyond 1e3 needs the paper's N = 20000 (and costs ~20x more per run)"""
 QUICK_ETAS = (0.3, 0.6)
 QUICK_FORCES = (1.0, 100.0, 10000.0)
 
 _DRAG_SCALE = {
     # n, members, run.equilibration, run.duration, packing.equilibration
     "paper": (20000, 100, 10.0, 50.0, 10.0),
-    "medium": (2000, 8, 10.0, 40.0, 10.0),
+    "medium": (2000, 8, 5.0, 20.0, 5.0),
     "quick": (200, 2, 2.0, 5.0, 2.0),
 }
 _ETAS = {"paper": PAPER_ETAS, "medium": MEDIUM_ETAS, "quick": QUICK_ETAS}
 _FORCES = {"paper": PAPER_FORCES, "medium": MEDIUM_FORCES, "quick": QUICK_FORCES}
 FIG6_ETAS = {"paper": (0.6, 0.775), "medium": (0.6, 0.775), "quick": (0.6,)}
 FIG6_FORCES = {"paper": tuple(float(f) for f in np.round(np.logspace(-1, 5, 13), 6)),
-               "medium": (0.1, 1.0, 10.0, 100.0, 1000.0, 10000.0, 100000.0),
+               "medium": tuple(float(f) for f in np.round(np.logspace(-1, 3, 9), 6)),
                "quick": (1.0, 100.0, 10000.0)}
 
 
@@ -282,8 +295,10 @@ def _drag(figure: str, scale: str) -> Experiment:
                 "the mobility is the slope of the linear regime found by "
                 "evmd.analysis.response.linear_regime over F <= 100 (the paper: 'from the "
                 "slope'); the eps = 0.7 points are fig3's",
-                "the inset run samples from the force switch-on (run.equilibration = 0)"),
-            {"inset": inset})
+                "the inset run samples from the force switch-on (run.equilibration = 0)",
+                "fig4 runs no drag members of its own: its points are the F <= 100 members "
+                "of fig3 (eps 0.7) and fig5 (eps 0.9), the same runs at the same scale"),
+            {"inset": inset, "sources": {0.7: "fig3", 0.9: "fig5"}, "f_max": 100.0})
     if figure == "fig5":
         base = _drag_base(n, 0.9, 1.0, eq, dur, ceq)
         return Experiment(

@@ -15,7 +15,10 @@ returned ``FigureOutput.csv``). Drawn on matplotlib's Agg canvas (no pyplot stat
 
 Records: evmd.paper.records (the `evmd campaign collect --json` layout). Error bars are the
 records' ensemble sems; a point without a finite sem is drawn without one and is left out
-of the fits.
+of the fits. The fits weight the points of one state point by the error model of
+evmd.analysis.response.pooled_sem (few members make each point's own sem unreliable), and
+the mobility's error is that of the members' own slopes where the records carry member
+velocities (``member_mobility``; the CSVs hold both sems).
 """
 
 from __future__ import annotations
@@ -237,6 +240,51 @@ def _vf_rows(records, extra_keys=()):
     return rows
 
 
+@dataclass
+class StatePoint:
+    """v(F) of one state point as the drag figures fit it: the ensemble means ``v`` with their
+    own sems ``sem`` (drawn) and the error model's ``sem_model`` (evmd.analysis.response.
+    pooled_sem: the fits' weights), each member's velocities ``members`` (K, len(f))."""
+
+    f: np.ndarray
+    v: np.ndarray
+    sem: np.ndarray
+    sem_model: np.ndarray
+    members: np.ndarray
+    n: np.ndarray
+
+
+def state_point(records) -> StatePoint:
+    """The StatePoint of the records of one state point (one per force)."""
+    recs = sorted((r for r in records if REC.FORCE in r), key=lambda r: float(r[REC.FORCE]))
+    f, v, s = REC.series(recs, REC.FORCE)
+    n = np.array([int(r.get("members") or 0) for r in recs])
+    _, V = REC.member_matrix(recs)
+    return StatePoint(f, v, s, RS.pooled_sem(v, s, n), V, n)
+
+
+def linear_fit(sp: StatePoint, f_max: float | None = None):
+    """(LinearFit, member estimate) of a state point: the linear regime of
+    ``linear_regime`` on the error model's sems over F <= f_max, and the mobility from the
+    members' own slopes over that regime (None without two members with velocities); the
+    LinearFit's mobility then carries the member sem (its mean is the same)."""
+    keep = np.ones(len(sp.f), bool) if f_max is None else sp.f <= f_max * (1 + 1e-12)
+    lin = RS.linear_regime(sp.f[keep], sp.v[keep], sp.sem_model[keep])
+    mem = None
+    if sp.members.shape[0] >= 2:
+        mem = RS.member_mobility(sp.f[keep], sp.members[:, keep], sp.sem_model[keep],
+                                 lin.f_max)
+        if np.isfinite(mem.sem):
+            lin.mobility = type(lin.mobility)(lin.mobility.mean, mem.sem, mem.n_blocks)
+    return lin, mem
+
+
+def _member_rows(keys: tuple, sp: StatePoint) -> list:
+    """CSV rows (keys..., force, member, velocity, velocity_sem_model) of a state point."""
+    return [keys + (fi, k, vi, si) for k, vk in enumerate(sp.members)
+            for fi, vi, si in zip(sp.f, vk, sp.sem_model) if np.isfinite(vi)]
+
+
 def _thermal(records, default_t=1.0, m0=4.0):
     t = records[0].get(REC.TEMPERATURE, default_t) if records else default_t
     return RS.thermal_velocity(float(t), m0)
@@ -251,17 +299,21 @@ def fig3(records, out_dir, restitution: float | None = 0.7, stem: str = "fig3"
             or math.isclose(r[REC.RESTITUTION], restitution)]
     fig = Figure(figsize=(7, 5))
     ax = fig.add_subplot()
-    fits, rows = {}, []
+    fits, rows, rows_m = {}, [], []
     for eta, grp in REC.group(recs, REC.ETA).items():
-        f, v, s = REC.series(grp, REC.FORCE)
+        sp = state_point(grp)
+        f, v, s = sp.f, sp.v, sp.sem
         h = _errorbar(ax, f, v, s, marker="o", ms=4, lw=0.8, label=f"eta = {eta:g}")
-        res = RS.ForceVelocity().compute(f, v, s).results
+        res = RS.ForceVelocity().compute(f, v, sp.sem_model).results
+        if res.linear is not None:
+            res.linear, _ = linear_fit(sp)
         fits[eta] = res
         if res.linear is not None:
             ff = f[f <= res.linear.f_max]
             ax.plot(ff, res.linear.mobility.mean * ff, ls=":", color=h[0].get_color())
-        rows += [(eta, fi, vi, si, r.get("members")) for fi, vi, si, r in
-                 zip(f, v, s, sorted(grp, key=lambda r: r[REC.FORCE]))]
+        rows += [(eta, fi, vi, si, mi, ni) for fi, vi, si, mi, ni in
+                 zip(f, v, s, sp.sem_model, sp.n)]
+        rows_m += _member_rows((eta,), sp)
     if recs:
         ax.axhline(_thermal(recs), color="k", lw=0.6, ls="--", label="v_th = sqrt(2T/m_0)")
     ax.set(xscale="log", yscale="log", xlabel="F [m_s R_s/time^2]",
@@ -270,8 +322,10 @@ def fig3(records, out_dir, restitution: float | None = 0.7, stem: str = "fig3"
     ax.legend(fontsize=7)
     png = _save(fig, out / f"{stem}.png")
     c = _write_csv(out / f"{stem}.csv", ("packing_fraction", "force", "velocity",
-                                         "velocity_sem", "members"), rows)
-    return FigureOutput(png, [c], {"fits": fits})
+                                         "velocity_sem", "velocity_sem_model", "members"), rows)
+    cm = _write_csv(out / f"{stem}_members.csv", ("packing_fraction", "force", "member",
+                                                  "velocity", "velocity_sem_model"), rows_m)
+    return FigureOutput(png, [c, cm], {"fits": fits})
 
 
 def fig4(records, out_dir, inset: dict | None = None, f_max: float | None = None,
@@ -282,22 +336,21 @@ def fig4(records, out_dir, inset: dict | None = None, f_max: float | None = None
     out = _out(out_dir)
     fig = Figure(figsize=(7, 5))
     ax = fig.add_subplot()
-    rows, mob = [], {}
+    rows, mob, rows_m = [], {}, []
     markers = {0.9: "*", 0.7: "s"}
     for eps, grp_e in REC.group(records, REC.RESTITUTION).items():
         pts = []
         for eta, grp in REC.group(grp_e, REC.ETA).items():
-            f, v, s = REC.series(grp, REC.FORCE)
-            if f_max is not None:
-                keep = f <= f_max
-                f, v, s = f[keep], v[keep], s[keep]
+            sp = state_point(grp)
             try:
-                lin = RS.linear_regime(f, v, s)
+                lin, mem = linear_fit(sp, f_max)
             except ValueError:
                 continue
             pts.append((eta, lin))
             rows.append((eps, eta, lin.mobility.mean, lin.mobility.sem, lin.f_max, lin.n,
-                         lin.p_value, lin.curvature_z, lin.linear))
+                         lin.p_value, lin.curvature_z, lin.linear,
+                         mem.n_blocks if mem is not None else 0))
+            rows_m += _member_rows((eps, eta), sp)
         mob[eps] = pts
         if pts:
             _errorbar(ax, [p[0] for p in pts], [p[1].mobility.mean for p in pts],
@@ -325,8 +378,11 @@ def fig4(records, out_dir, inset: dict | None = None, f_max: float | None = None
     png = _save(fig, out / f"{stem}.png")
     c = _write_csv(out / f"{stem}.csv", ("restitution", "packing_fraction", "mobility",
                                          "mobility_sem", "f_max", "forces", "p_value",
-                                         "curvature_z", "linear"), rows)
-    return FigureOutput(png, [c] + csvs, {"mobility": mob})
+                                         "curvature_z", "linear", "members"), rows)
+    cm = _write_csv(out / f"{stem}_members.csv", ("restitution", "packing_fraction", "force",
+                                                  "member", "velocity", "velocity_sem_model"),
+                    rows_m)
+    return FigureOutput(png, [c, cm] + csvs, {"mobility": mob})
 
 
 def _p_dr(rec) -> float:
@@ -357,11 +413,13 @@ def fig5(records, out_dir, restitution: float | None = 0.9, stem: str = "fig5"
     for eta, grp in REC.group(recs, REC.ETA).items():
         grp = sorted(grp, key=lambda r: r[REC.FORCE])
         p_dr = _p_dr(grp[0])
-        f, v, s = REC.series(grp, REC.FORCE)
-        x, y, ys_ = RS.paper_scaling(f, v, s, p_dr, m_eff, float(eta))
+        sp = state_point(grp)
+        x, y, ys_ = RS.paper_scaling(sp.f, sp.v, sp.sem, p_dr, m_eff, float(eta))
+        _, _, ym = RS.paper_scaling(sp.f, sp.v, sp.sem_model, p_dr, m_eff, float(eta))
         _errorbar(ax, x, y, ys_, marker="o", ms=4, lw=0, elinewidth=0.8, label=f"eta = {eta:g}")
-        rows += [(eta, fi, p_dr, xi, yi, si) for fi, xi, yi, si in zip(f, x, y, ys_)]
-        xs.append(x), ys.append(y), ss.append(ys_)
+        rows += [(eta, fi, p_dr, xi, yi, si, mi) for fi, xi, yi, si, mi in
+                 zip(sp.f, x, y, ys_, ym)]
+        xs.append(x), ys.append(y), ss.append(ym)
     fit = None
     if xs:
         x, y, s = np.concatenate(xs), np.concatenate(ys), np.concatenate(ss)
@@ -369,7 +427,10 @@ def fig5(records, out_dir, restitution: float | None = 0.9, stem: str = "fig5"
             fit = RS.strong_force_regime(x, y, s)
         except ValueError:
             fit = None
-    if fit is not None:
+    # the pooled points may reject every power law (points of different eta not collapsed,
+    # or still in the crossover): then the fit is reported but not drawn as the law
+    accepted = fit is not None and np.isfinite(fit.p_value) and fit.p_value >= RS.P_MIN
+    if accepted:
         xx = np.logspace(np.log10(fit.f_min), np.log10(fit.f_max), 50)
         ax.plot(xx, fit(xx), "k-", lw=1.2,
                 label=f"beta = {fit.beta.mean:.3f} +- {fit.beta.sem:.3f} (paper 0.55)")
@@ -378,7 +439,8 @@ def fig5(records, out_dir, restitution: float | None = 0.9, stem: str = "fig5"
     ax.legend(fontsize=7)
     png = _save(fig, out / f"{stem}.png")
     c = _write_csv(out / f"{stem}.csv", ("packing_fraction", "force", "p_dr", "scaled_force",
-                                         "scaled_velocity", "scaled_velocity_sem"), rows)
+                                         "scaled_velocity", "scaled_velocity_sem",
+                                         "scaled_velocity_sem_model"), rows)
     cf = _write_csv(out / f"{stem}_fit.csv", ("beta", "beta_sem", "log_prefactor",
                                               "log_prefactor_sem", "x_min", "x_max", "points",
                                               "chi2", "dof", "p_value"),
@@ -386,7 +448,7 @@ def fig5(records, out_dir, restitution: float | None = 0.9, stem: str = "fig5"
                                              fit.log_prefactor.mean, fit.log_prefactor.sem,
                                              fit.f_min, fit.f_max, fit.n, fit.chi2, fit.dof,
                                              fit.p_value)])
-    return FigureOutput(png, [c, cf], {"fit": fit})
+    return FigureOutput(png, [c, cf], {"fit": fit, "fit_accepted": bool(accepted)})
 
 
 def fig6(records, out_dir, stem: str = "fig6") -> FigureOutput:
@@ -399,11 +461,16 @@ def fig6(records, out_dir, stem: str = "fig6") -> FigureOutput:
     styles = {}
     for (i, (eta, grp_eta)) in enumerate(REC.group(records, REC.ETA).items()):
         for temp, grp in REC.group(grp_eta, REC.TEMPERATURE).items():
-            f, v, s = REC.series(grp, REC.FORCE)
+            sp = state_point(grp)
+            f, v, s = sp.f, sp.v, sp.sem
             ls = "-" if temp is not None and temp >= 0.5 else "--"
             _errorbar(ax, f, v, s, marker="o" if ls == "-" else "^", ms=4, lw=0.8, ls=ls,
                       color=f"C{i}", label=f"eta = {eta:g}, T = {temp:g}")
-            res = RS.ForceVelocity().compute(f, v, s).results
+            res = RS.ForceVelocity().compute(f, v, sp.sem_model).results
+            if res.linear is not None:
+                res.linear, _ = linear_fit(sp)
+                if res.power is not None:
+                    res.crossover = RS.crossover(res.linear, res.power)
             fits[(eta, temp)] = res
             styles[temp] = ls
             cx = res.crossover

@@ -5,7 +5,8 @@
 Layout of DIR, one folder per figure:
 
     DIR/figN/campaign/     the campaign of the figure (every member an `evmd run` directory)
-    DIR/figN/inset/        fig4 only: the campaign of the inset run
+    DIR/figN/inset/        fig4 only: the campaign of the inset run (fig4's drag points are
+                           the F <= 100 members of DIR/fig3 and DIR/fig5, run if missing)
     DIR/figN/figN.png      the figure, figN*.csv the numbers plotted
     DIR/figN/result.json   the figure's numbers (fits, speeds, ...), the experiment, and the
                            cost: members, CPU seconds inside the event loop (the sum of the
@@ -95,7 +96,19 @@ def make(figure: str, scale: str, out, **run_kw) -> dict:
     exp.check()
     where = Path(out) / figure
     t0 = time.monotonic()
-    camp, members = _campaign(where / "campaign", exp.base, exp.grid, exp.members, run_kw)
+    shared = {}
+    if "sources" in exp.extra:  # fig4: the linear-regime members of fig3 and fig5
+        members = []
+        for eps, src in exp.extra["sources"].items():
+            sx = experiment(src, scale)
+            _, ms = _campaign(Path(out) / src / "campaign", sx.base, sx.grid, sx.members,
+                              run_kw)
+            used = [({**p, "dynamics.restitution": eps}, d) for p, d in ms
+                    if p["intruder.force"] <= exp.extra["f_max"] * (1 + 1e-12)]
+            shared[src] = len(used)
+            members += used
+    else:
+        _, members = _campaign(where / "campaign", exp.base, exp.grid, exp.members, run_kw)
     cpu = _cpu_seconds(members)
     runs = len(members)
     dirs = [d for _, d in members]
@@ -124,7 +137,8 @@ def make(figure: str, scale: str, out, **run_kw) -> dict:
         "experiment": {"base": exp.base, "grid": exp.grid, "members": exp.members,
                        "analysis": exp.analysis, "assumptions": list(exp.assumptions)},
         "cost": {"runs": runs, "cpu_seconds": cpu, "cpu_hours": cpu / 3600.0,
-                 "wall_seconds_this_command": time.monotonic() - t0},
+                 "wall_seconds_this_command": time.monotonic() - t0,
+                 "runs_shared_with": shared},  # counted in those figures' cost too
     }
     (where / "result.json").write_text(json.dumps(result, indent=1, allow_nan=False))
     return result

@@ -9,8 +9,10 @@ The figures read the intruder velocity as K = ``intruder_velocity_mean`` (so
 
 ``from_members`` builds the same records from member run directories directly, with the
 stationarity check of evmd.analysis.intruder applied to each member (the summary's velocity
-uses run.equilibration as the start, without a check); it adds ``stationary_fraction`` and
-``t_start_mean``.
+uses run.equilibration as the start, without a check); it adds ``stationary_fraction``,
+``t_start_mean`` and ``member_velocities``: [(member index, velocity), ...], so that a fit
+can follow each member across forces (the members of a campaign share seeds across grid
+points: evmd.analysis.response.member_mobility).
 """
 
 from __future__ import annotations
@@ -69,6 +71,21 @@ def series(records, x_key: str, y_key: str = VELOCITY):
     return x, y, s
 
 
+def member_matrix(records, x_key: str = FORCE):
+    """(x, V): the sorted grid coordinate ``x_key`` of the records and V (members, len(x)),
+    each member's velocity at each x (nan where a member is missing), from the records'
+    ``member_velocities``; V has no rows if no record has them."""
+    recs = sorted((r for r in records if x_key in r), key=lambda r: float(r[x_key]))
+    x = np.array([float(r[x_key]) for r in recs])
+    ids = sorted({m for r in recs for m, _ in r.get("member_velocities", ())})
+    V = np.full((len(ids), len(x)), np.nan)
+    row = {m: i for i, m in enumerate(ids)}
+    for j, r in enumerate(recs):
+        for m, v in r.get("member_velocities", ()):
+            V[row[m], j] = v
+    return x, V
+
+
 def group(records, key: str) -> dict:
     """{value of grid key: [records]} in sorted order of the value."""
     g = defaultdict(list)
@@ -85,7 +102,11 @@ def from_members(members, check: bool = True) -> list[dict]:
     from evmd.analysis.summary import summarize
     from evmd.io.runfile import RunData
 
+    import json
+    from pathlib import Path
+
     by_point = defaultdict(list)
+    index = defaultdict(list)
     keys = {}
     for point, run_dir in members:
         k = tuple(sorted(point.items()))
@@ -97,11 +118,16 @@ def from_members(members, check: bool = True) -> list[dict]:
         summ["mobility"] = ia.mobility.mean
         summ["stationary"] = float(ia.stationarity.stationary)
         summ["t_start"] = ia.t_start
+        mj = Path(run_dir) / "member.json"  # a campaign member knows its index
+        index[k].append(int(json.loads(mj.read_text())["member"]) if mj.exists()
+                        else len(index[k]))
         by_point[k].append(summ)
     out = []
     for k, summs in by_point.items():
         rec = dict(keys[k])
         rec["members"] = len(summs)
+        rec["member_velocities"] = [(m, float(s[VELOCITY])) for m, s in
+                                    sorted(zip(index[k], summs), key=lambda ms: ms[0])]
         names = {n for s in summs for n, v in s.items() if isinstance(v, (int, float))
                  and not isinstance(v, bool)}
         for n in sorted(names):
