@@ -137,6 +137,11 @@ class Intruder:
     number"""
     position: Any = "center"
     """"center" | "left" (near the left end, for the momentum front) | [x, z] in [R_s]"""
+    force_off_equilibration: float = 0.0
+    """[time] before the force is switched on, the start state (any: placement, lattice,
+    compression, file) runs this long under the configured dynamics and driving with the
+    force off (the paper's Sec. 3.2: configurations are equilibrated, then the force is
+    switched on); t = 0 of the run is the switch-on; 0: the force is on from the start"""
 
 
 @dataclass
@@ -509,6 +514,9 @@ def validate(cfg: Config, plan: bool = True) -> None:
     _check("intruder.kick_interval", it.kick_interval,
            it.kick_interval == "auto" or (_finite(it.kick_interval) and it.kick_interval > 0),
            '"auto" or a finite number > 0 [time]')
+    _check("intruder.force_off_equilibration", it.force_off_equilibration,
+           _finite(it.force_off_equilibration) and it.force_off_equilibration >= 0,
+           "a finite number >= 0 [time]")
     pos = it.position
     ok = pos in INTRUDER_POSITIONS or (isinstance(pos, (list, tuple)) and len(pos) == 2
                                        and all(_finite(v) for v in pos))

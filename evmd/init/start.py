@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from evmd.config import Config, ConfigError
-from evmd.init.packing import prepare_state
+from evmd.init.packing import equilibrate, prepare_state
 from evmd.init.placement import (LATTICE_LIMIT, RSA_LIMIT, composition, intruder_position,
                                  lattice_placement, make_box, maxwell_velocities,
                                  random_placement, spatially_ordered)
@@ -25,7 +25,32 @@ def start_state(cfg: Config, rng) -> State:
     """The start state of a run without a given State: member ``system.member`` of the file
     ``system.initial`` if set; else random placement up to RSA_LIMIT, a triangular lattice up
     to LATTICE_LIMIT (melts in a few collisions per disk), and compression plus equilibration
-    beyond; velocities Maxwellian at driving.temperature."""
+    beyond; velocities Maxwellian at driving.temperature. Then, with an intruder and
+    ``intruder.force_off_equilibration`` > 0, that long under the run's dynamics with the
+    force off (``force_off``)."""
+    state = _placed(cfg, rng)
+    if cfg.intruder.enabled and cfg.intruder.force_off_equilibration > 0:
+        state = force_off(state, cfg, int(rng.integers(0, 2**63 - 1)))
+    return state
+
+
+def force_off(state: State, cfg: Config, seed: int) -> State:
+    """``state`` run for intruder.force_off_equilibration [time] under the configured dynamics
+    and driving with the intruder force off (evmd.init.packing.equilibrate with
+    equilibration_dynamics "run"; random stream of ``seed``); the result has time 0 (the
+    switch-on) and carries the phase in its meta (``force_off_equilibration``,
+    ``force_off_seed``, ``force_off_collisions``) beside the start's own."""
+    meta = dict(state.meta)
+    out = equilibrate(state, cfg.replace(packing={"equilibration_dynamics": "run"}), seed,
+                      duration=cfg.intruder.force_off_equilibration)
+    meta.update(force_off_equilibration=cfg.intruder.force_off_equilibration,
+                force_off_seed=seed,
+                force_off_collisions=int(out.meta.get("equilibration_collisions", 0)))
+    out.meta = meta
+    return out
+
+
+def _placed(cfg: Config, rng) -> State:
     if cfg.system.initial:
         return load_start_state(cfg)
     eta = cfg.system.packing_fraction

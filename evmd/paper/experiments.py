@@ -31,12 +31,11 @@ Common assumptions (the paper does not state them; each experiment adds its own)
 * the intruder takes part in the stochastic kicks (Eq. 4 kicks every particle);
 * start states: random placement up to eta = 0.45, a melted triangular lattice up to 0.70,
   Lubachevsky-Stillinger compression beyond (the paper reuses the data sets of ref. [22]);
-  after a compression, ``packing.equilibration`` runs the configured dynamics and driving with
-  the force off (``equilibration_dynamics = "run"``): the force-off equilibration of
-  Sec. 3.2. Below eta = 0.70 the config has no force-off phase: the run starts with the force
-  on from a Maxwellian start, and ``run.equilibration`` (force on) is excluded from the
-  averages; the stationarity check (evmd.analysis.intruder) decides where the measurement
-  starts.
+  the front's compressed start is equilibrated with the force off by
+  ``packing.equilibration`` (``equilibration_dynamics = "run"``), every drag start by
+  ``intruder.force_off_equilibration`` (the force-off equilibration of Sec. 3.2); after the
+  switch-on ``run.equilibration`` is excluded from the averages and the stationarity check
+  (evmd.analysis.intruder) decides where the measurement starts.
 """
 
 from __future__ import annotations
@@ -59,9 +58,8 @@ COMMON_ASSUMPTIONS = (
     "collapse guard: TC model with t_c = 1e-5 (the paper gives no t_c)",
     "force kicks every 1e-4/omega_E (Sec. 2: four orders above the collision frequency)",
     "the intruder takes part in the stochastic kicks (Eq. 4)",
-    "start states: random (eta <= 0.45), melted lattice (<= 0.70), LS compression beyond; "
-    "force-off equilibration only after a compression (packing.equilibration, dynamics "
-    "'run'); below 0.70 the force is on from t = 0 and run.equilibration is discarded",
+    "start states: random (eta <= 0.45), melted lattice (<= 0.70), LS compression beyond "
+    "(the paper reuses the data sets of ref. [22])",
 )
 
 
@@ -139,13 +137,17 @@ FRONT_ASSUMPTIONS = (
 def _drag_base(n: int, restitution: float, temperature: float, equilibration: float,
                duration: float, compress_equilibration: float) -> dict:
     """Sec. 4.2 (Figs. 3-6): evmd/examples/intruder.toml (gamma = 1, walls in z, periodic in
-    x, aspect 1:2, R_0 = 2, m_0 = 4, f_dr = omega_E) at N grains."""
+    x, aspect 1:2, R_0 = 2, m_0 = 4, f_dr = omega_E) at N grains; every start (placement,
+    lattice or compression) is equilibrated ``compress_equilibration`` with the force off
+    (intruder.force_off_equilibration), then the force is switched on and the first
+    ``equilibration`` is discarded."""
     return _merged(_example("intruder"), {
         "system": {"n": n, "packing_fraction": 0.6},
         "dynamics": {"restitution": restitution},
         "driving": {"temperature": temperature},
-        "intruder": {"force": 1.0, "position": "center", "force_model": "kicks"},
-        "packing": {"equilibration": compress_equilibration, "equilibration_dynamics": "run"},
+        "intruder": {"force": 1.0, "position": "center", "force_model": "kicks",
+                     "force_off_equilibration": compress_equilibration},
+        "packing": {"equilibration": 0.0, "equilibration_dynamics": "run"},
         "run": {"equilibration": equilibration, "duration": duration, "sample_interval": 0.05},
     })
 
@@ -160,6 +162,9 @@ DRAG_ASSUMPTIONS = (
     "the intruder starts at the centre of the box",
     "velocity = displacement of the intruder over the measurement window / its duration, "
     "in the lab frame (the fluid's drift, ~F/(gamma M_fluid), is reported beside it)",
+    "force-off equilibration of every start: 10/gamma at the paper scale (5 medium), under "
+    "the run's dynamics and driving (the paper: 'first equilibrating ... then switching on "
+    "the force'; its length is not given)",
     "measurement window: after run.equilibration (10/gamma at paper scale) and the "
     "stationarity check; its duration is not in the paper",
     "error bars: standard error of the mean over the members (independent start states)",
@@ -179,7 +184,7 @@ QUICK_ETAS = (0.3, 0.6)
 QUICK_FORCES = (1.0, 100.0, 10000.0)
 
 _DRAG_SCALE = {
-    # n, members, run.equilibration, run.duration, packing.equilibration
+    # n, members, run.equilibration, run.duration, intruder.force_off_equilibration
     "paper": (20000, 100, 10.0, 50.0, 10.0),
     "medium": (2000, 8, 5.0, 20.0, 5.0),
     "quick": (200, 2, 2.0, 5.0, 2.0),
@@ -285,6 +290,10 @@ def _drag(figure: str, scale: str) -> Experiment:
         inset["system"]["packing_fraction"] = 0.8
         inset["intruder"]["force"] = 100000.0
         inset["run"]["equilibration"] = 0.0
+        # the transient of the inset lasts ~3 R_0 / v_I ~ 0.1 time units at F = 1e5: two time
+        # units sampled every 0.005 show it and the stationary fluctuations after it
+        inset["run"]["duration"] = 2.0
+        inset["run"]["sample_interval"] = 0.005
         return Experiment(
             "fig4", scale, "mobility against packing fraction for eps = 0.9 and 0.7, inset: "
             "x and v_x of the intruder against t at eta = 0.8, F = 1e5, eps = 0.9",
@@ -295,7 +304,8 @@ def _drag(figure: str, scale: str) -> Experiment:
                 "the mobility is the slope of the linear regime found by "
                 "evmd.analysis.response.linear_regime over F <= 100 (the paper: 'from the "
                 "slope'); the eps = 0.7 points are fig3's",
-                "the inset run samples from the force switch-on (run.equilibration = 0)",
+                "the inset run samples from the force switch-on (run.equilibration = 0) for "
+                "2 time units every 0.005",
                 "fig4 runs no drag members of its own: its points are the F <= 100 members "
                 "of fig3 (eps 0.7) and fig5 (eps 0.9), the same runs at the same scale"),
             {"inset": inset, "sources": {0.7: "fig3", 0.9: "fig5"}, "f_max": 100.0})
