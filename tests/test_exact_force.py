@@ -219,6 +219,38 @@ def test_exact_force_resumes_bitwise_from_a_checkpoint():
     assert ck["layout"] == L.LAYOUT_VERSION and b.prm.exact_force_x == 50.0
 
 
+def test_start_does_not_depend_on_the_unpredicted_event_slots():
+    """engine.start predicts every particle once. Under the exact force a disk searches its
+    contact with the intruder only up to the intruder's next event (_scan_large_exact), so the
+    intruder must be predicted first: the old index-order start read the intruder's slots
+    before they were written. Here (seed 1) the intruder's first event is a crossing at s = 0,
+    and disk 80, predicted before it, stored a contact with it at s = 0.0925 with the slots at
+    inf but none with them at 0: 13334 against 13510 collisions at t = 8. Now the slots filled
+    with inf, 0 or 0.37 before start give the same run bit for bit, and no disk holds a
+    contact with a large particle beyond that particle's next event."""
+    cfg = {"system": {"n": 200, "packing_fraction": 0.5, "boundary": "periodic-x"},
+           "dynamics": {"restitution": 0.9, "friction": 1.0},
+           "intruder": {"enabled": True, "force": 1000.0}, "run": {"seed": 1}}
+    runs = []
+    for fill in (math.inf, 0.0, 0.37):
+        sim = Simulation(cfg)
+        assert sim.intruder_index > 0  # disks before it in index order
+        sim.w.pe[:, [L.COLL_S, L.CROSS_S, L.KICK_S, L.FORCE_S]] = fill
+        sim.loop.start()
+        pe, partner = sim.w.pe, sim.w.pi[:, L.PARTNER]
+        for j in sim.w.large_ids:
+            nxt = pe[j, [L.COLL_S, L.CROSS_S, L.KICK_S, L.FORCE_S]].min()
+            assert np.all(pe[partner == j, L.COLL_S] <= nxt), fill
+        sim.run(until=8.0)
+        runs.append(sim)
+    a = runs[0]
+    assert a.counters["collisions_small_intruder"] + a.counters["collisions_big_intruder"] > 100
+    for b in runs[1:]:
+        assert b.counters == a.counters, (a.counters["collisions"], b.counters["collisions"])
+        assert np.array_equal(a.positions, b.positions)
+        assert np.array_equal(a.velocities, b.velocities)
+
+
 def test_prefetch_levels_change_nothing_under_the_exact_force():
     cfg = {"system": {"n": 1200, "packing_fraction": 0.6}, "run": {"seed": 7},
            "dynamics": {"restitution": 0.8, "friction": 0.5},

@@ -12,6 +12,8 @@ Scheme (the standard fast design for hard-disk EDMD):
 
 Invariant: every future event of a pair whose trajectories are unchanged is stored in the slot
 of the pair member that was predicted last, or an earlier event of that member is stored there.
+Under the exact force a disk tests the intruder only up to the intruder's next event, so for
+that pair the earlier event may be the intruder's (docs/engine.md, the exact force).
 """
 
 import math
@@ -569,15 +571,26 @@ def rebase(w, prm, s_e):
 @kernel
 def start(w, prm):
     """Build cells and predict every particle's events (KICK_T and FORCE_T already set);
-    all particles must be at clock 0 with true velocities."""
+    all particles must be at clock 0 with true velocities.
+
+    The run depends on nothing the slots held before: collisions and crossings are cleared
+    to inf (none scheduled), and the large particles are predicted first, since under the
+    exact force a disk's test of its contact with one reads that particle's next event
+    (_scan_large_exact; docs/engine.md, "Horizons")."""
     pf = w.pf
     pe = w.pe
-    build_cells(pf, w.pi, w.head, w.link, prm)
+    pi = w.pi
+    build_cells(pf, pi, w.head, w.link, prm)
     n = pf.shape[0]
     w.cal[0::2] = INF
     calendar.build(w.cal, n)
     for i in range(n):
+        pe[i, COLL_S] = INF
+        pe[i, CROSS_S] = INF
         pe[i, KICK_S] = s_of_t(pe[i, KICK_T], prm.gamma)
         pe[i, FORCE_S] = s_of_t(pe[i, FORCE_T], prm.gamma)
+    for j in w.large_ids:
+        predict(pf, pe, pi, w.cal, w.head, w.link, w.large_ids, prm, j, 0.0)
     for i in range(n):
-        predict(w.pf, w.pe, w.pi, w.cal, w.head, w.link, w.large_ids, prm, i, 0.0)
+        if pi[i, LARGE] == 0:
+            predict(pf, pe, pi, w.cal, w.head, w.link, w.large_ids, prm, i, 0.0)

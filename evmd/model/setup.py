@@ -256,10 +256,11 @@ def new_world(positions, velocities, radii, masses, ncells: int, large, inv_mass
     """The kernels' arrays for N particles, cache-line aligned, with no event scheduled yet.
 
     positions [R_s] and velocities [R_s/time] (N, 2) at clock 0; radii [R_s]; masses [m_s];
-    ``ncells`` cells in the grid; the event times in rescaled time are 0 until predicted; ``large`` (N,) bool: kept out of the cell lists (the
-    intruder); ``inv_masses`` [1/m_s] default 1/masses (0 pins a particle); ``species``,
-    ``image`` default 0; ``kickable`` default False; ``force`` (N, 2) [m_s R_s/time^2]
-    default none (a (1, 2) zero array)."""
+    ``ncells`` cells in the grid; every event time inf (none scheduled) until predicted
+    (kernels.engine.start); ``large`` (N,) bool: kept out of the cell lists (the intruder);
+    ``inv_masses`` [1/m_s] default 1/masses (0 pins a particle); ``species``, ``image``
+    default 0; ``kickable`` default False; ``force`` (N, 2) [m_s R_s/time^2] default none
+    (a (1, 2) zero array)."""
     n = len(radii)
     large = np.asarray(large, dtype=bool)
     pf = L.rows(n, L.NF, np.float64)
@@ -267,10 +268,8 @@ def new_world(positions, velocities, radii, masses, ncells: int, large, inv_mass
     pf[:, L.UX:L.UZ + 1] = velocities
     pf[:, L.RADIUS] = radii
     pf[:, L.INV_MASS] = 1.0 / np.asarray(masses) if inv_masses is None else inv_masses
-    pe = L.rows(n, L.NE, np.float64)  # event times in s 0 until predicted (engine.start)
+    pe = L.rows(n, L.NE, np.float64, fill=np.inf)  # no event until predicted (engine.start)
     pe[:, L.LAST_COLL] = -np.inf
-    pe[:, L.KICK_T] = np.inf
-    pe[:, L.FORCE_T] = np.inf
     pe[:, L.MASS] = masses
     pi = L.rows(n, L.NI, L.WORLD_DTYPES["pi"])
     if species is not None:
