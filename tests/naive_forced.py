@@ -70,13 +70,19 @@ class NaiveForcedSystem(NaiveSystem):
         return np.concatenate([[0.0], geo, np.linspace(h / self.grid, h, self.grid)])
 
     @staticmethod
-    def _first_entry(fun, ts, fs, slope0):
+    def _first_entry(fun, ts, fs, slope0, scale):
         """First t at which fun goes from > 0 to <= 0 (fs = fun(ts) sampled in double precision);
-        ``slope0`` = fun'(0)."""
+        ``slope0`` = fun'(0), ``scale`` the magnitude of the terms fun subtracts (sigma^2 for a
+        pair, the coordinate for a wall).
+
+        Round-off floor: 1e-13 of the sampled range, and at least 16 ulps of ``scale``: a pair
+        left at contact by a collision has fs[0] = 0 to round-off, and while it separates by
+        less than an ulp the samples jitter around 0; with only the first term (tiny when the
+        horizon is short) a jitter down was taken for a contact 1e-13 h later."""
         if fs[0] <= 0 and slope0 < 0:
             return 0.0
         start = 0
-        noise = 1e-13 * (np.abs(fs).max() + 1e-300)
+        noise = 1e-13 * (np.abs(fs).max() + 1e-300) + 16 * np.finfo(float).eps * scale
         if fs[0] <= noise and slope0 >= 0:
             # leaving a contact: skip until the function is clear of round-off
             pos = np.flatnonzero(fs > noise)
@@ -180,7 +186,8 @@ class NaiveForcedSystem(NaiveSystem):
                         fun, slope = self._wall_fun(i, axis, side)
                         lim = (self.L[axis] - self.r[i]) if side else self.r[i]
                         y = self.pos[i, axis] + self.vel[i, axis] * eb[0] + self.acc[i, axis] * eb[1]
-                        t = self._first_entry(fun, ts, (1.0 if side else -1.0) * (lim - y), slope)
+                        t = self._first_entry(fun, ts, (1.0 if side else -1.0) * (lim - y), slope,
+                                              max(abs(lim), np.abs(y).max()))
                         if t < found[0]:
                             found = (t, "wall", int(i), axis)
                 kx = (-1, 0, 1) if self.periodic[0] else (0,)
@@ -200,7 +207,8 @@ class NaiveForcedSystem(NaiveSystem):
                                 continue  # cannot reach contact within h in this image
                             fs = self._sample(i, j, shift, eb)
                             fun, slope = self._pair_fun(i, j, shift)
-                            t = self._first_entry(fun, ts, fs, slope)
+                            t = self._first_entry(fun, ts, fs, slope,
+                                                  (self.r[i] + self.r[j]) ** 2)
                             if t < found[0]:
                                 found = (t, "pair", int(max(i, j)), int(min(i, j)))
             if np.isfinite(found[0]) or h > 1e6:

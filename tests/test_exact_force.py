@@ -90,6 +90,7 @@ def _small_system(rng, n, boundary, eta):
     ("periodic-x", 1.0, 0.99, 0.01),
     ("periodic-x", 100.0, 1.0, 0.0),
     ("periodic-x", 1e5, 1.0, 0.2),
+    ("periodic-x", 1e4, 0.99, 1.0),
     ("walls", 5.0, 0.99, 0.05),
     ("walls", 1e5, 1.0, 0.0),
 ])
@@ -134,6 +135,35 @@ def test_engine_shadows_naive_forced_reference(boundary, force, eps, gamma, rng)
     assert kinds["intruder"] >= 30
     if boundary == "walls":
         assert kinds["wall"] > 10
+
+
+@pytest.mark.parametrize("gamma", [0.0, 1.0])
+@pytest.mark.parametrize("angle", [-0.1, 0.1])
+def test_naive_reference_takes_no_round_off_jitter_for_a_contact(gamma, angle):
+    """A pair left at contact by a collision (|d|^2 - sigma^2 = 0 to round-off) and separating
+    slowly (1e-6 along the normal, 5 along the tangent; the force pulls the intruder away) has
+    no contact ahead; while it has moved apart by less than an ulp the double-precision samples
+    of the reference jitter around 0. The only event is then the free pair (2, 3), 1e-3 ahead.
+    With a noise floor of 1e-13 of the sampled range alone (below one ulp of sigma^2 for so
+    short a horizon) the reference took a jitter down for a contact 6e-16 to 4e-14 later."""
+    sig = 3.0
+    n = np.array([math.cos(angle), math.sin(angle)])  # from the disk to the intruder
+    intruder = np.array([50.3, 40.7])
+    disk = intruder - sig * n
+    d = intruder - disk
+    assert abs(d @ d - sig**2) <= 4 * np.spacing(sig**2)  # at contact to round-off
+    pos = np.array([intruder, disk, [20.0, 80.0], [22.001, 80.0]])
+    vel = np.zeros((4, 2))
+    vel[0] = 5.0 * np.array([-n[1], n[0]]) + 1e-6 * n
+    vel[2:, 0] = 0.5, -0.5
+    force = np.zeros((4, 2))
+    force[0, 0] = 10.0
+    ref = NaiveForcedSystem(pos, vel, [2.0, 1.0, 1.0, 1.0], [4.0, 1.0, 1.0, 1.0], 100.0, 100.0,
+                            True, True, 1.0, gamma, 1.0, force=force)
+    dt, kind, i, j = ref.next_event()
+    t_free = 1e-3 if gamma == 0 else -math.log1p(-gamma * 1e-3) / gamma
+    assert (kind, {i, j}) == ("pair", {2, 3}), (dt, kind, i, j)
+    assert dt == pytest.approx(t_free, rel=1e-12)
 
 
 # ----------------------------------------------------------------------------- momentum
