@@ -90,6 +90,7 @@ def _small_system(rng, n, boundary, eta):
     ("periodic-x", 1.0, 0.99, 0.01),
     ("periodic-x", 100.0, 1.0, 0.0),
     ("periodic-x", 1e5, 1.0, 0.2),
+    ("periodic-x", 1e4, 0.99, 1.0),
     ("walls", 5.0, 0.99, 0.05),
     ("walls", 1e5, 1.0, 0.0),
 ])
@@ -134,6 +135,35 @@ def test_engine_shadows_naive_forced_reference(boundary, force, eps, gamma, rng)
     assert kinds["intruder"] >= 30
     if boundary == "walls":
         assert kinds["wall"] > 10
+
+
+@pytest.mark.parametrize("gamma", [0.0, 1.0])
+@pytest.mark.parametrize("angle", [-0.1, 0.1])
+def test_naive_reference_takes_no_round_off_jitter_for_a_contact(gamma, angle):
+    """A pair left at contact by a collision (|d|^2 - sigma^2 = 0 to round-off) and separating
+    slowly (1e-6 along the normal, 5 along the tangent; the force pulls the intruder away) has
+    no contact ahead; while it has moved apart by less than an ulp the double-precision samples
+    of the reference jitter around 0. The only event is then the free pair (2, 3), 1e-3 ahead.
+    With a noise floor of 1e-13 of the sampled range alone (below one ulp of sigma^2 for so
+    short a horizon) the reference took a jitter down for a contact 6e-16 to 4e-14 later."""
+    sig = 3.0
+    n = np.array([math.cos(angle), math.sin(angle)])  # from the disk to the intruder
+    intruder = np.array([50.3, 40.7])
+    disk = intruder - sig * n
+    d = intruder - disk
+    assert abs(d @ d - sig**2) <= 4 * np.spacing(sig**2)  # at contact to round-off
+    pos = np.array([intruder, disk, [20.0, 80.0], [22.001, 80.0]])
+    vel = np.zeros((4, 2))
+    vel[0] = 5.0 * np.array([-n[1], n[0]]) + 1e-6 * n
+    vel[2:, 0] = 0.5, -0.5
+    force = np.zeros((4, 2))
+    force[0, 0] = 10.0
+    ref = NaiveForcedSystem(pos, vel, [2.0, 1.0, 1.0, 1.0], [4.0, 1.0, 1.0, 1.0], 100.0, 100.0,
+                            True, True, 1.0, gamma, 1.0, force=force)
+    dt, kind, i, j = ref.next_event()
+    t_free = 1e-3 if gamma == 0 else -math.log1p(-gamma * 1e-3) / gamma
+    assert (kind, {i, j}) == ("pair", {2, 3}), (dt, kind, i, j)
+    assert dt == pytest.approx(t_free, rel=1e-12)
 
 
 # ----------------------------------------------------------------------------- momentum
@@ -217,6 +247,38 @@ def test_exact_force_resumes_bitwise_from_a_checkpoint():
     # checkpoints store the config and derived values; the kernels' Params are rebuilt from
     # them, the exact force included
     assert ck["layout"] == L.LAYOUT_VERSION and b.prm.exact_force_x == 50.0
+
+
+def test_start_does_not_depend_on_the_unpredicted_event_slots():
+    """engine.start predicts every particle once. Under the exact force a disk searches its
+    contact with the intruder only up to the intruder's next event (_scan_large_exact), so the
+    intruder must be predicted first: the old index-order start read the intruder's slots
+    before they were written. Here (seed 1) the intruder's first event is a crossing at s = 0,
+    and disk 80, predicted before it, stored a contact with it at s = 0.0925 with the slots at
+    inf but none with them at 0: 13334 against 13510 collisions at t = 8. Now the slots filled
+    with inf, 0 or 0.37 before start give the same run bit for bit, and no disk holds a
+    contact with a large particle beyond that particle's next event."""
+    cfg = {"system": {"n": 200, "packing_fraction": 0.5, "boundary": "periodic-x"},
+           "dynamics": {"restitution": 0.9, "friction": 1.0},
+           "intruder": {"enabled": True, "force": 1000.0}, "run": {"seed": 1}}
+    runs = []
+    for fill in (math.inf, 0.0, 0.37):
+        sim = Simulation(cfg)
+        assert sim.intruder_index > 0  # disks before it in index order
+        sim.w.pe[:, [L.COLL_S, L.CROSS_S, L.KICK_S, L.FORCE_S]] = fill
+        sim.loop.start()
+        pe, partner = sim.w.pe, sim.w.pi[:, L.PARTNER]
+        for j in sim.w.large_ids:
+            nxt = pe[j, [L.COLL_S, L.CROSS_S, L.KICK_S, L.FORCE_S]].min()
+            assert np.all(pe[partner == j, L.COLL_S] <= nxt), fill
+        sim.run(until=8.0)
+        runs.append(sim)
+    a = runs[0]
+    assert a.counters["collisions_small_intruder"] + a.counters["collisions_big_intruder"] > 100
+    for b in runs[1:]:
+        assert b.counters == a.counters, (a.counters["collisions"], b.counters["collisions"])
+        assert np.array_equal(a.positions, b.positions)
+        assert np.array_equal(a.velocities, b.velocities)
 
 
 def test_prefetch_levels_change_nothing_under_the_exact_force():
