@@ -354,13 +354,13 @@ def test_intruder_velocity_lab_and_relative():
 
 
 def test_pooled_sem_reproduces_an_exact_error_model():
-    """Sems that follow var = a + b v^2 exactly are returned unchanged (the fit of the model
-    is exact, to round-off), at any member count."""
-    v = 0.1 * np.logspace(0, 3, 7) ** 0.8
+    """Sems that follow var = a + b F^c exactly are returned unchanged (the maximum of the
+    likelihood is there; to the optimiser's tolerance, 1e-6), at any member count."""
+    f = np.logspace(0, 3, 7)
     n = np.array([4, 4, 3, 4, 4, 2, 4])
-    a, b = 0.02, 3e-4
-    s = np.sqrt((a + b * v**2) / n)
-    assert R.pooled_sem(v, s, n) == pytest.approx(s, rel=1e-9)
+    for a, b, c in ((0.02, 3e-6, 2.0), (0.01, 1e-3, 1.1), (0.05, 0.0, 1.0)):
+        s = np.sqrt((a + b * f**c) / n)
+        assert R.pooled_sem(f, s, n) == pytest.approx(s, rel=1e-6), (a, b, c)
 
 
 def test_pooled_sem_does_not_trust_a_lucky_point():
@@ -368,10 +368,10 @@ def test_pooled_sem_does_not_trust_a_lucky_point():
     have 0.1) gets a sem near its neighbours' back: the model is fitted to all seven
     variances, so the lucky one moves it by at most its 1/7 share (the constant fit gives
     sqrt(6/7) 0.1 = 0.093 everywhere)."""
-    v = 0.1 * np.logspace(0, 3, 7)
+    f = np.logspace(0, 3, 7)
     s = np.full(7, 0.1)
     s[2] = 0.01
-    out = R.pooled_sem(v, s, 4)
+    out = R.pooled_sem(f, s, 4)
     assert 0.1 * 0.65 < out[2] < 0.1 * 1.35
     assert np.all(np.abs(out / 0.1 - 1) < 0.35)
 

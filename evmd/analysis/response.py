@@ -23,8 +23,8 @@ are the ones the error bars imply, and chi^2 with its p-value tests the model.
 With few members per point (4 at the medium scale) each point's sem is itself uncertain by
 ~40% (3 degrees of freedom), and a point whose members happen to agree gets a tiny sem and
 pulls a weighted fit. ``pooled_sem`` replaces the per-point sems of one state point by a
-smooth error model fitted to all of them, var(v) = a + b v^2 (thermal scatter plus a part
-growing with the drift). The members of one campaign share their seed and start state
+smooth error model fitted to all of them by maximum likelihood, var(v) = a + b F^c (thermal
+scatter plus a part growing with the drive). The members of one campaign share their seed and start state
 across forces (common random numbers), so the points of one state point are correlated and
 the fit's sem, which assumes independent points, is not the mobility's error:
 ``member_mobility`` fits each member's own v_k(F) with the same weights and takes the mean
@@ -113,34 +113,51 @@ def linear_regime(force, v, v_sem, p_min: float = P_MIN, min_points: int = 2) ->
     return best
 
 
-def pooled_sem(v, v_sem, members, iterations: int = 3) -> np.ndarray:
-    """The sem of each point from the error model var = a + b v^2 (a, b >= 0: a thermal
-    floor plus a scatter proportional to the drift; in the linear regime v ~ F, so this is
-    a + b' F^2) fitted to the member variances n_k sem_k^2 of all points of one state point
-    (module doc). ``v`` the ensemble means, ``members`` n_k per point (an int for all). The
-    fit weights each variance by the inverse square of the model (the variance of a sample
-    variance is 2 var^2/(n - 1)), iterated from an unweighted start. Returns
-    sqrt((a + b v^2)/n_k); the input sems where fewer than two points have a finite sem."""
-    from scipy.optimize import nnls
+POOLED_EXPONENT = (0.0, 4.0)
+"""bounds of c in the error model var = a + b F^c"""
 
-    v = np.asarray(v, dtype=float)
+
+def pooled_sem(force, v_sem, members) -> np.ndarray:
+    """The sem of each point from the error model var = a + b F^c (a, b > 0, 0 <= c <= 4: a
+    thermal floor plus a scatter growing with the drive as a power of F) fitted to the member
+    variances S_k^2 = n_k sem_k^2 of all points of one state point (module doc); ``members``
+    n_k per point (an int for all). The fit is maximum likelihood: (n_k - 1) S_k^2 / var_k is
+    chi^2 with n_k - 1 degrees of freedom, so it minimises sum (n_k - 1) (S_k^2/var_k +
+    log var_k). Returns sqrt((a + b F^c)/n_k); the input sems where fewer than three points
+    have a finite sem and n_k >= 2 (three parameters)."""
+    from scipy.optimize import minimize
+
+    f = np.asarray(force, dtype=float)
     s = np.asarray(v_sem, dtype=float)
-    n = np.broadcast_to(np.asarray(members, dtype=float), v.shape)
-    ok = np.isfinite(v) & np.isfinite(s) & (s > 0) & (n >= 2)
-    if ok.sum() < 2:
+    n = np.broadcast_to(np.asarray(members, dtype=float), f.shape)
+    ok = np.isfinite(f) & (f > 0) & np.isfinite(s) & (s > 0) & (n >= 2)
+    if ok.sum() < 3:
         return s.copy()
-    var = n[ok] * s[ok] ** 2
-    X = np.c_[np.ones(ok.sum()), v[ok] ** 2]
-    w = np.sqrt((n[ok] - 1.0) / 2.0) / np.mean(var)
-    for _ in range(iterations + 1):
-        coef, _ = nnls(X * w[:, None], var * w)
-        model = X @ coef
-        if not np.all(model > 0):  # a = 0 and v = 0 somewhere: keep the previous weights
-            break
-        w = np.sqrt((n[ok] - 1.0) / 2.0) / model
-    model = coef[0] + coef[1] * v**2
-    good = np.isfinite(model) & (model > 0) & (n >= 1)
-    return np.where(good, np.sqrt(np.where(good, model, 1.0) / np.where(n >= 1, n, 1)), s)
+    scale = float(np.mean(n[ok] * s[ok] ** 2))  # fit in units of the mean variance
+    var, dof = n[ok] * s[ok] ** 2 / scale, n[ok] - 1.0
+    lf = np.log(f[ok] / np.max(f[ok]))  # F^c = exp(c lf) <= 1: no overflow
+
+    def nll(p):
+        ea, eb, c = np.exp(p[0]), np.exp(p[1]), p[2]
+        pw = np.exp(c * lf)
+        m = ea + eb * pw
+        r = var / m
+        g_m = dof * (1.0 - r) / m  # d nll / d m
+        return float(np.sum(dof * (r + np.log(m)))), np.array(
+            [np.sum(g_m * ea), np.sum(g_m * eb * pw), np.sum(g_m * eb * pw * lf)])
+
+    best = None
+    for c0 in (0.5, 1.0, 2.0, 3.0):  # the likelihood is not convex in c: a few starts
+        r = minimize(nll, [np.log(np.min(var)), np.log(np.max(var)), c0], jac=True,
+                     method="L-BFGS-B", bounds=[(-60, 10), (-60, 10), POOLED_EXPONENT],
+                     options={"gtol": 1e-12, "ftol": 1e-15, "maxiter": 1000})
+        if best is None or r.fun < best.fun:
+            best = r
+    ea, eb, c = np.exp(best.x[0]), np.exp(best.x[1]), best.x[2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        model = scale * (ea + eb * np.exp(c * np.log(f / np.max(f[ok]))))
+        out = np.sqrt(model / n)
+    return np.where(np.isfinite(out) & (out > 0), out, s)
 
 
 def member_mobility(force, velocities, v_sem, f_max: float) -> Estimate:

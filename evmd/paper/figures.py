@@ -260,7 +260,7 @@ def state_point(records) -> StatePoint:
     f, v, s = REC.series(recs, REC.FORCE)
     n = np.array([int(r.get("members") or 0) for r in recs])
     _, V = REC.member_matrix(recs)
-    return StatePoint(f, v, s, RS.pooled_sem(v, s, n), V, n)
+    return StatePoint(f, v, s, RS.pooled_sem(f, s, n), V, n)
 
 
 def linear_fit(sp: StatePoint, f_max: float | None = None):
