@@ -46,8 +46,8 @@ def test_fig3_quick_mobility_is_the_weighted_slope_of_the_plotted_points(fig3):
     out, res = fig3
     exp = experiment("fig3", "quick")
     assert res["cost"]["runs"] == exp.runs and res["cost"]["cpu_seconds"] > 0
-    rows = _csv(out / "fig3" / "fig3.csv")
-    members = _csv(out / "fig3" / "fig3_members.csv")
+    rows = _csv(out / "quick" / "fig3" / "fig3.csv")
+    members = _csv(out / "quick" / "fig3" / "fig3_members.csv")
     assert len(rows) == len(exp.points())
     assert len(members) == exp.runs
     assert all(int(r["members"]) == exp.members for r in rows)
@@ -77,13 +77,13 @@ def test_fig3_quick_again_reads_the_finished_members(fig3):
     """Running the same figure again recomputes nothing: every member's run.h5 is untouched
     and the numbers are the same."""
     out, res = fig3
-    files = sorted((out / "fig3" / "campaign").glob("members/*/run.h5"))
+    files = sorted((out / "quick" / "fig3" / "campaign").glob("members/*/run.h5"))
     assert len(files) == experiment("fig3", "quick").runs
     before = [(p.stat().st_mtime_ns, p.stat().st_ino) for p in files]
     again = make("fig3", "quick", out, workers=1, progress=False)
     assert [(p.stat().st_mtime_ns, p.stat().st_ino) for p in files] == before
     assert again["data"] == res["data"]
-    assert json.loads((out / "fig3" / "result.json").read_text())["data"] == res["data"]
+    assert json.loads((out / "quick" / "fig3" / "result.json").read_text())["data"] == res["data"]
 
 
 @pytest.mark.parametrize("figure", ["fig4", "fig5", "fig6"])
@@ -92,7 +92,7 @@ def test_drag_figures_quick(tmp_path, figure):
     plots, with the ensemble of the experiment's members."""
     res = make(figure, "quick", tmp_path, workers=2, progress=False)
     exp = experiment(figure, "quick")
-    assert (tmp_path / figure / f"{figure}.png").stat().st_size > 1000
+    assert (tmp_path / "quick" / figure / f"{figure}.png").stat().st_size > 1000
     rows = _csv(res["csv"][0])
     assert rows, res["csv"]
     assert res["cost"]["runs"] == exp.runs + (figure == "fig4")  # fig4: the inset run
@@ -110,7 +110,7 @@ def test_front_figures_quick(tmp_path):
     exp = experiment("fig1", "quick")
     assert r1["data"]["times"] == pytest.approx(list(exp.extra["times"]), abs=1e-9)
     n = exp.base["system"]["n"] + 1  # with the intruder
-    rows = _csv(tmp_path / "fig1" / "fig1.csv")
+    rows = _csv(tmp_path / "quick" / "fig1" / "fig1.csv")
     assert len(rows) == n * len(exp.extra["times"])
     r2 = make("fig2", "quick", tmp_path, workers=1, progress=False)
-    assert (tmp_path / "fig2" / "fig2.png").exists() and r2["data"]
+    assert (tmp_path / "quick" / "fig2" / "fig2.png").exists() and r2["data"]

@@ -125,7 +125,7 @@ def test_temperatures_collapse_at_high_force_and_cold_is_more_mobile():
     import csv
 
     res = _result("fig6")
-    with open(OUT / "fig6" / "fig6.csv") as fh:
+    with open(OUT / "medium" / "fig6" / "fig6.csv") as fh:
         rows = list(csv.DictReader(fh))
     v = {(float(r["temperature"]), float(r["packing_fraction"]), float(r["force"])):
          (float(r["velocity"]), float(r["velocity_sem"])) for r in rows}

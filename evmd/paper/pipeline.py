@@ -2,13 +2,14 @@
 (evmd.paper.experiments), run as a campaign (evmd.campaign: resumable, on Dask), analysed
 (evmd.paper.records, evmd.analysis) and drawn (evmd.paper.figures).
 
-Layout of DIR, one folder per figure:
+Layout of DIR, one folder per scale and figure (the scales of one DIR do not collide):
 
-    DIR/figN/campaign/     the campaign of the figure (every member an `evmd run` directory)
-    DIR/figN/inset/        fig4 only: the campaign of the inset run (fig4's drag points are
-                           the F <= 100 members of DIR/fig3 and DIR/fig5, run if missing)
-    DIR/figN/figN.png      the figure, figN*.csv the numbers plotted
-    DIR/figN/result.json   the figure's numbers (fits, speeds, ...), the experiment, and the
+    DIR/S/figN/campaign/   the campaign of the figure at scale S (every member an `evmd run`
+                           directory)
+    DIR/S/figN/inset/      fig4 only: the campaign of the inset run (fig4's drag points are
+                           the F <= 100 members of DIR/S/fig3 and DIR/S/fig5, run if missing)
+    DIR/S/figN/figN.png    the figure, figN*.csv the numbers plotted
+    DIR/S/figN/result.json the figure's numbers (fits, speeds, ...), the experiment, and the
                            cost: members, CPU seconds inside the event loop (the sum of the
                            members' wall_seconds; each member runs on one core) and the
                            wall time of this command
@@ -89,20 +90,20 @@ def _cpu_seconds(members) -> float:
 
 
 def make(figure: str, scale: str, out, **run_kw) -> dict:
-    """Run, analyse and draw one figure (fig1..fig6) at ``scale`` into ``out``/figure;
+    """Run, analyse and draw one figure (fig1..fig6) at ``scale`` into ``out``/scale/figure;
     ``run_kw`` go to Campaign.run (client, workers, scheduler, scheduler_file, cluster,
     progress, stream). Returns the result dict also written to result.json."""
     exp = experiment(figure, scale)
     exp.check()
-    where = Path(out) / figure
+    where = Path(out) / scale / figure
     t0 = time.monotonic()
     shared = {}
     if "sources" in exp.extra:  # fig4: the linear-regime members of fig3 and fig5
         members = []
         for eps, src in exp.extra["sources"].items():
             sx = experiment(src, scale)
-            _, ms = _campaign(Path(out) / src / "campaign", sx.base, sx.grid, sx.members,
-                              run_kw)
+            _, ms = _campaign(Path(out) / scale / src / "campaign", sx.base, sx.grid,
+                              sx.members, run_kw)
             used = [({**p, "dynamics.restitution": eps}, d) for p, d in ms
                     if p["intruder.force"] <= exp.extra["f_max"] * (1 + 1e-12)]
             shared[src] = len(used)
