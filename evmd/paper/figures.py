@@ -263,13 +263,15 @@ def state_point(records) -> StatePoint:
     return StatePoint(f, v, s, RS.pooled_sem(f, s, n), V, n)
 
 
-def linear_fit(sp: StatePoint, f_max: float | None = None):
+def linear_fit(sp: StatePoint, f_max: float | None = None, lin=None):
     """(LinearFit, member estimate) of a state point: the linear regime of
-    ``linear_regime`` on the error model's sems over F <= f_max, and the mobility from the
-    members' own slopes over that regime (None without two members with velocities); the
-    LinearFit's mobility then carries the member sem (its mean is the same)."""
+    ``linear_regime`` on the error model's sems over F <= f_max (or ``lin``, that regime
+    already found), and the mobility from the members' own slopes over that regime (None
+    without two members with velocities); the LinearFit's mobility then carries the member
+    sem (its mean is the same)."""
     keep = np.ones(len(sp.f), bool) if f_max is None else sp.f <= f_max * (1 + 1e-12)
-    lin = RS.linear_regime(sp.f[keep], sp.v[keep], sp.sem_model[keep])
+    if lin is None:
+        lin = RS.linear_regime(sp.f[keep], sp.v[keep], sp.sem_model[keep])
     mem = None
     if sp.members.shape[0] >= 2:
         mem = RS.member_mobility(sp.f[keep], sp.members[:, keep], sp.sem_model[keep],
@@ -306,7 +308,7 @@ def fig3(records, out_dir, restitution: float | None = 0.7, stem: str = "fig3"
         h = _errorbar(ax, f, v, s, marker="o", ms=4, lw=0.8, label=f"eta = {eta:g}")
         res = RS.ForceVelocity().compute(f, v, sp.sem_model).results
         if res.linear is not None:
-            res.linear, _ = linear_fit(sp)
+            linear_fit(sp, lin=res.linear)  # the member sem on the regime found
         fits[eta] = res
         if res.linear is not None:
             ff = f[f <= res.linear.f_max]
@@ -468,7 +470,7 @@ def fig6(records, out_dir, stem: str = "fig6") -> FigureOutput:
                       color=f"C{i}", label=f"eta = {eta:g}, T = {temp:g}")
             res = RS.ForceVelocity().compute(f, v, sp.sem_model).results
             if res.linear is not None:
-                res.linear, _ = linear_fit(sp)
+                linear_fit(sp, lin=res.linear)  # the member sem on the regime found
                 if res.power is not None:
                     res.crossover = RS.crossover(res.linear, res.power)
             fits[(eta, temp)] = res
