@@ -414,3 +414,24 @@ def test_member_mobility_covers_under_common_random_numbers(rng):
     sd = math.sqrt(p_t * (1 - p_t) / trials)
     assert abs(hit_m / trials - p_t) < 4 * sd, hit_m / trials
     assert hit_f / trials < p_t - 10 * sd, hit_f / trials
+
+
+def test_front_window_skips_noisy_first_frames():
+    """A weak front (the paper-scale F = 100 runs) has no shape in its first frames: its
+    moments jump across the box for a frame or two. The window is the longest stretch of
+    frames with a formed front inside the box: the two jumps at the start are skipped, and
+    the window ends before the lead passes reach * lx, as for a clean track."""
+    lx, F_ = 200.0, 100.0
+    t = np.linspace(0.05, 10.0, 200)
+    centre = 10.0 + 8.0 * t
+    width = 2.0 + 2.0 * t
+    centre[1] = centre[2] = 0.9 * lx  # lead beyond 0.8 lx: not inside
+    prof = np.full((len(t), 5), F_ * t[:, None] / 5)  # carries the whole impulse F t
+    track = F.FrontTrack(t, centre, width, np.linspace(0, lx, 5), prof)
+    lo, hi = F.front_window(track, lx, F_)
+    lead = centre + 2 * width
+    last = np.flatnonzero(lead < 0.8 * lx)[-1]
+    assert hi == t[last]
+    assert lo == max(t[3], 0.25 * hi)
+    clean = F.FrontTrack(t, 10.0 + 8.0 * t, width, track.centres, prof)
+    assert F.front_window(clean, lx, F_)[1] == hi

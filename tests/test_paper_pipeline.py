@@ -114,3 +114,22 @@ def test_front_figures_quick(tmp_path):
     assert len(rows) == n * len(exp.extra["times"])
     r2 = make("fig2", "quick", tmp_path, workers=1, progress=False)
     assert (tmp_path / "quick" / "fig2" / "fig2.png").exists() and r2["data"]
+
+
+def test_an_analysis_that_fails_is_one_line_and_keeps_the_runs(tmp_path, monkeypatch):
+    """A figure whose runs finished but cannot be analysed (e.g. a front that reaches the
+    wall before it can be fitted) ends with one line naming the figure, the reason and where
+    the runs are, exit status 1, not a traceback; the members stay."""
+    from evmd.paper import figures as FG
+
+    def broken(*a, **k):
+        raise ValueError("the front reaches the far wall before it can be fitted")
+
+    monkeypatch.setitem(FG.FIGURE_FUNCTIONS, "fig5", broken)
+    r = CliRunner().invoke(app, ["paper", "fig5", "--scale", "quick", "--out", str(tmp_path),
+                                 "--workers", "1", "--quiet"])
+    assert r.exit_code == 1, r.output
+    assert "fig5 (quick): the analysis of the finished runs failed" in r.output
+    assert "Traceback" not in r.output
+    assert len(list((tmp_path / "quick" / "fig5" / "campaign").glob("members/*/run.h5"))) == \
+        experiment("fig5", "quick").runs

@@ -184,17 +184,21 @@ def front_window(track: FrontTrack, lx: float, force: float, reach: float = 0.8,
     """Fit window (t_lo, t_hi) [time], time counted from the force switch-on. The front has
     formed once the fluid carries at least half of the impulse F t given to the intruder;
     t_hi is the last time before its leading part (x_cm + 2 Delta) passes ``reach`` * lx (the
-    far wall reflects it); t_lo = max(formation, start_fraction * t_hi)."""
+    far wall reflects it); t_lo = max(formation, start_fraction * t_hi). The window is the
+    longest run of consecutive frames that satisfy both: in the first frames, before a weak
+    front (small F) stands out of the thermal momentum, its moments can jump across the box
+    for a frame or two."""
     carried = track.profiles.sum(axis=1)
     lead = track.centre + 2.0 * track.width
     inside = np.isfinite(lead) & (lead < reach * lx)
-    ok = np.flatnonzero((carried >= 0.5 * force * track.time) & (track.time > 0) & inside)
-    if not len(ok):
+    good = (carried >= 0.5 * force * track.time) & (track.time > 0) & inside
+    if not good.any():
         raise ValueError("no frame where the fluid carries half of the force impulse inside "
                          "the box: no front to fit")
-    k0 = ok[0]
-    out = np.flatnonzero(~inside[k0:])
-    k1 = k0 + out[0] - 1 if len(out) else len(lead) - 1
+    edges = np.diff(np.r_[0, good.astype(np.int8), 0])
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
+    longest = int(np.argmax(ends - starts))
+    k0, k1 = int(starts[longest]), int(ends[longest])
     if k1 - k0 < 3:
         raise ValueError("the front reaches the far wall before it can be fitted: sample more "
                          "often or use a longer box")

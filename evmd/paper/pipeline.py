@@ -89,6 +89,24 @@ def _cpu_seconds(members) -> float:
     return float(sum(RunData(d).wall_seconds for _, d in members))
 
 
+def _analyse(figure, exp, where, members, cpu, runs, run_kw):
+    """The figure from its finished members: (FigureOutput, cpu, runs), fig4 with its inset
+    run (run here) and its cost added."""
+    dirs = [d for _, d in members]
+    if figure == "fig1":
+        return FIG.fig1(dirs[0], where, times=exp.extra["times"]), cpu, runs
+    if figure == "fig2":
+        return FIG.fig2(dirs, where, bins=exp.extra.get("bins", 50)), cpu, runs
+    recs = REC.from_members(members)
+    if figure == "fig4":
+        from evmd.io.runfile import RunData
+
+        _, inset = _campaign(where / "inset", exp.extra["inset"], {}, 1, run_kw)
+        fo = FIG.fig4(recs, where, inset=RunData(inset[0][1]).observables)
+        return fo, cpu + _cpu_seconds(inset), runs + 1
+    return FIG.FIGURE_FUNCTIONS[figure](recs, where), cpu, runs
+
+
 def make(figure: str, scale: str, out, **run_kw) -> dict:
     """Run, analyse and draw one figure (fig1..fig6) at ``scale`` into ``out``/scale/figure;
     ``run_kw`` go to Campaign.run (client, workers, scheduler, scheduler_file, cluster,
@@ -112,26 +130,11 @@ def make(figure: str, scale: str, out, **run_kw) -> dict:
         _, members = _campaign(where / "campaign", exp.base, exp.grid, exp.members, run_kw)
     cpu = _cpu_seconds(members)
     runs = len(members)
-    dirs = [d for _, d in members]
-    if figure == "fig1":
-        fo = FIG.fig1(dirs[0], where, times=exp.extra["times"])
-    elif figure == "fig2":
-        fo = FIG.fig2(dirs, where, bins=exp.extra.get("bins", 50))
-    else:
-        recs = REC.from_members(members)
-        if figure == "fig3":
-            fo = FIG.fig3(recs, where)
-        elif figure == "fig4":
-            _, inset = _campaign(where / "inset", exp.extra["inset"], {}, 1, run_kw)
-            from evmd.io.runfile import RunData
-
-            cpu += _cpu_seconds(inset)
-            runs += 1
-            fo = FIG.fig4(recs, where, inset=RunData(inset[0][1]).observables)
-        elif figure == "fig5":
-            fo = FIG.fig5(recs, where)
-        else:
-            fo = FIG.fig6(recs, where)
+    try:
+        fo, cpu, runs = _analyse(figure, exp, where, members, cpu, runs, run_kw)
+    except ValueError as exc:  # the analysis cannot use these runs: say so, keep them
+        raise PaperRunError(f"{figure} ({scale}): the analysis of the finished runs failed: "
+                            f"{exc}; the runs are kept in {where}") from None
     result = {
         "figure": figure, "scale": scale, "description": exp.description,
         "png": str(fo.png), "csv": [str(c) for c in fo.csv], "data": _jsonable(fo.data),
