@@ -17,8 +17,10 @@ points: evmd.analysis.response.member_mobility).
 
 from __future__ import annotations
 
+import json
 import math
 from collections import defaultdict
+from pathlib import Path
 
 import numpy as np
 
@@ -101,9 +103,6 @@ def from_members(members, check: bool = True) -> list[dict]:
     from evmd.analysis.intruder import IntruderAnalysis
     from evmd.analysis.summary import summarize
     from evmd.io.runfile import RunData
-
-    import json
-    from pathlib import Path
 
     by_point = defaultdict(list)
     index = defaultdict(list)
