@@ -135,57 +135,62 @@ def _est(e) -> dict:
     return {"mean": float(e), "sem": math.nan}
 
 
-def front_study(out, members: int = 4, workers: int | None = None, scale: str = "medium",
-                tcs=FRONT_TC, progress: bool = True) -> dict:
-    """The front study in ``out``/front (module doc). Returns {"rows": [one dict per t_c],
-    "observables": [names], "shifts": {...}}; every value {"mean", "sem"}."""
-    out = Path(out)
-    runs = run_members(out / "front" / "campaign", front_config(scale), tcs, members,
-                       workers, progress)
+def _study(name: str, out, config: dict, tcs, members, workers, progress, analyse,
+           names) -> dict:
+    """Run the campaign OUT/name/campaign over ``tcs`` and make one row per t_c: the members
+    done and stopped at the watchdog, the guarded fraction, and what ``analyse(tc, dirs)``
+    returns for the members done."""
+    runs = run_members(Path(out) / name / "campaign", config, tcs, members, workers,
+                       progress)
     rows = []
     for tc, r in runs.items():
         row = {"tc_time": tc, "members": len(r["done"]), "watchdog": len(r["watchdog"]),
                "watchdog_messages": [m for _, m in r["watchdog"]]}
         if r["done"]:
-            fo = FIG.fig2(r["done"], out / "front" / f"tc={tc:g}",
-                          bins=experiment("fig2", scale).extra.get("bins", 50))
-            sp = fo.data["speeds"][FRONT_FORCE]
-            for name in FRONT_DEFINITIONS:
-                d = sp["speeds"][name]
-                row[f"V_cm {name}"] = _est(d["V_cm"])
-                row[f"V_br {name}"] = _est(d["V_br"])
-                row[f"V_br/V_cm {name}"] = _est(d["ratio"])
-            row["compaction after"] = _est(sp["compaction_after"])
+            row.update(analyse(tc, r["done"]))
             row["guarded fraction"] = _guarded(r["done"])
         rows.append(row)
-    names = ([f"{q} {n}" for n in FRONT_DEFINITIONS for q in ("V_cm", "V_br", "V_br/V_cm")]
-             + ["compaction after", "guarded fraction"])
-    return {"study": "front", "config": front_config(scale), "rows": rows,
-            "cpu_seconds": _cpu_of(runs),
+    names = list(names) + ["guarded fraction"]
+    return {"study": name, "config": config, "rows": rows, "cpu_seconds": _cpu_of(runs),
             "observables": names, "shifts": shifts(rows, names)}
+
+
+def front_study(out, members: int = 4, workers: int | None = None, scale: str = "medium",
+                tcs=FRONT_TC, progress: bool = True) -> dict:
+    """The front study in ``out``/front (module doc). Returns {"rows": [one dict per t_c],
+    "observables": [names], "shifts": {...}, ...}; every value {"mean", "sem"}."""
+    bins = experiment("fig2", scale).extra.get("bins", 50)
+
+    def analyse(tc, dirs):
+        sp = FIG.fig2(dirs, Path(out) / "front" / f"tc={tc:g}", bins=bins).data["speeds"]
+        sp = sp[FRONT_FORCE]
+        row = {}
+        for name in FRONT_DEFINITIONS:
+            d = sp["speeds"][name]
+            row[f"V_cm {name}"] = _est(d["V_cm"])
+            row[f"V_br {name}"] = _est(d["V_br"])
+            row[f"V_br/V_cm {name}"] = _est(d["ratio"])
+        row["compaction after"] = _est(sp["compaction_after"])
+        return row
+
+    names = ([f"{q} {n}" for n in FRONT_DEFINITIONS for q in ("V_cm", "V_br", "V_br/V_cm")]
+             + ["compaction after"])
+    return _study("front", out, front_config(scale), tcs, members, workers, progress,
+                  analyse, names)
 
 
 def mobility_study(out, members: int = 8, workers: int | None = None, scale: str = "medium",
                    tcs=MOBILITY_TC, progress: bool = True) -> dict:
     """The mobility study in ``out``/mobility (module doc); the layout of front_study."""
-    out = Path(out)
-    runs = run_members(out / "mobility" / "campaign", mobility_config(scale), tcs, members,
-                       workers, progress)
-    rows = []
-    for tc, r in runs.items():
-        row = {"tc_time": tc, "members": len(r["done"]), "watchdog": len(r["watchdog"]),
-               "watchdog_messages": [m for _, m in r["watchdog"]]}
-        if r["done"]:
-            rec, = REC.from_members([({TC_KEY: tc}, d) for d in r["done"]])
-            v, s = REC.value(rec, REC.VELOCITY)
-            row["intruder velocity"] = {"mean": v, "sem": s}
-            row["stationary fraction"] = rec["stationary_fraction"]
-            row["guarded fraction"] = _guarded(r["done"])
-        rows.append(row)
-    names = ["intruder velocity", "guarded fraction"]
-    return {"study": "mobility", "config": mobility_config(scale), "rows": rows,
-            "cpu_seconds": _cpu_of(runs),
-            "observables": names, "shifts": shifts(rows, names)}
+
+    def analyse(tc, dirs):
+        rec, = REC.from_members([({TC_KEY: tc}, d) for d in dirs])
+        v, s = REC.value(rec, REC.VELOCITY)
+        return {"intruder velocity": {"mean": v, "sem": s},
+                "stationary fraction": rec["stationary_fraction"]}
+
+    return _study("mobility", out, mobility_config(scale), tcs, members, workers, progress,
+                  analyse, ["intruder velocity"])
 
 
 def shifts(rows, names) -> dict:
@@ -258,7 +263,7 @@ def main(argv=None) -> int:
         print(f"\n## {name}\n")
         print(table(res))
     for name, res in results.items():
-        print(f"{name}: {res['cpu_seconds'] / 3600:.2f} CPU-hours in the members' event loops")
+        print(f"{name}: {res['cpu_seconds']:.0f} CPU-s in the members' event loops")
     print(f"wall time of this command: {wall:.0f} s")
     path = Path(a.out) / "guard_convergence.json"
     path.write_text(json.dumps(_jsonable({**results, "wall_seconds": wall}), indent=1,
