@@ -25,10 +25,11 @@ the run) and, for every observable, the shift between successive t_c in units of
 combined sem, sqrt(sem_a^2 + sem_b^2). A member stopped by the watchdog is counted per t_c
 and left out of the means (its data end at its last checkpoint); any other failure stops
 the study with the campaign's message. Members k of different t_c share their seed (the
-campaign's seeds depend on the member index only), but the force-off equilibration under
-the guard decorrelates them before the measurement, so the combined sem treats them as
-independent. The numbers go to OUT/guard_convergence.json; docs/robustness.md ("Convergence
-as t_c -> 0") has the full-size result.
+campaign's seeds depend on the member index only) and so their start placement, and part of
+the spread between members goes with it (the front's V_cm: member 2 is the slowest at every
+t_c). The combined sem counts that part twice, so the shifts are also given paired by
+member: mean/sem of the differences b_k - a_k. The numbers go to OUT/guard_convergence.json;
+docs/robustness.md ("Convergence as t_c -> 0") has the full-size result.
 """
 
 from __future__ import annotations
@@ -83,7 +84,8 @@ def _is_watchdog(d: Path) -> str:
 def run_members(directory, config: dict, tcs, members: int, workers: int | None = None,
                 progress: bool = True) -> dict:
     """Run (or read, or resume) the campaign in ``directory`` over t_c = ``tcs`` with
-    ``members`` members each. Returns {t_c: {"done": [dirs], "watchdog": [(dir, message)]}}.
+    ``members`` members each. Returns {t_c: {"done": [dirs], "index": [their member
+    indices], "watchdog": [(dir, message)]}}.
     Members that stopped at the watchdog are not run again when nothing else is left (their
     resume would stop at the same event: it is bitwise the first run); any other failure or
     a member still pending raises PaperRunError."""
@@ -95,13 +97,14 @@ def run_members(directory, config: dict, tcs, members: int, workers: int | None 
             and not _is_watchdog(member_dir(camp.dir, m.id))]
     if left:
         camp.run(workers=workers, progress=progress)
-    out = {float(tc): {"done": [], "watchdog": []} for tc in tcs}
+    out = {float(tc): {"done": [], "index": [], "watchdog": []} for tc in tcs}
     bad = []
     for m in camp.members:
         d = member_dir(camp.dir, m.id)
         tc = float(m.point[TC_KEY])
         if member_status(d) == "done":
             out[tc]["done"].append(d)
+            out[tc]["index"].append(m.member)
         elif _is_watchdog(d):
             out[tc]["watchdog"].append((d, _is_watchdog(d)))
         else:
@@ -123,11 +126,6 @@ def _cpu_of(runs) -> float:
                          for d in r["done"] + [d for d, _ in r["watchdog"]]])
 
 
-def _guarded(dirs) -> dict:
-    est = ensemble_mean([summarize(RunData(d))["guarded_fraction"] for d in dirs])
-    return {"mean": est.mean, "sem": est.sem}
-
-
 def _est(e) -> dict:
     """{"mean", "sem"} of an Estimate or of a bare number (one member: no sem)."""
     if hasattr(e, "mean"):
@@ -139,7 +137,7 @@ def _study(name: str, out, config: dict, tcs, members, workers, progress, analys
            names) -> dict:
     """Run the campaign OUT/name/campaign over ``tcs`` and make one row per t_c: the members
     done and stopped at the watchdog, the guarded fraction, and what ``analyse(tc, dirs)``
-    returns for the members done."""
+    returns for the members done: ({name: {"mean", "sem"}}, {name: [value per member]})."""
     runs = run_members(Path(out) / name / "campaign", config, tcs, members, workers,
                        progress)
     rows = []
@@ -147,8 +145,13 @@ def _study(name: str, out, config: dict, tcs, members, workers, progress, analys
         row = {"tc_time": tc, "members": len(r["done"]), "watchdog": len(r["watchdog"]),
                "watchdog_messages": [m for _, m in r["watchdog"]]}
         if r["done"]:
-            row.update(analyse(tc, r["done"]))
-            row["guarded fraction"] = _guarded(r["done"])
+            ens, per = analyse(tc, r["done"])
+            per["guarded fraction"] = [summarize(RunData(d))["guarded_fraction"]
+                                       for d in r["done"]]
+            est = ensemble_mean(per["guarded fraction"])
+            ens["guarded fraction"] = {"mean": est.mean, "sem": est.sem}
+            row.update(ens)
+            row["per_member"] = {n: dict(zip(r["index"], v)) for n, v in per.items()}
         rows.append(row)
     names = list(names) + ["guarded fraction"]
     return {"study": name, "config": config, "rows": rows, "cpu_seconds": _cpu_of(runs),
@@ -164,14 +167,17 @@ def front_study(out, members: int = 4, workers: int | None = None, scale: str = 
     def analyse(tc, dirs):
         sp = FIG.fig2(dirs, Path(out) / "front" / f"tc={tc:g}", bins=bins).data["speeds"]
         sp = sp[FRONT_FORCE]
-        row = {}
+        row, per = {}, {}
+        runs = [FIG.front_of_run(d, bins)[1:3] for d in dirs]  # (FrontResults, compaction)
         for name in FRONT_DEFINITIONS:
             d = sp["speeds"][name]
-            row[f"V_cm {name}"] = _est(d["V_cm"])
-            row[f"V_br {name}"] = _est(d["V_br"])
-            row[f"V_br/V_cm {name}"] = _est(d["ratio"])
+            for q, key in (("V_cm", "V_cm"), ("V_br", "V_br"), ("V_br/V_cm", "ratio")):
+                row[f"{q} {name}"] = _est(d[key])
+                per[f"{q} {name}"] = [float(getattr(fa.speeds[name][key], "mean",
+                                                    fa.speeds[name][key])) for fa, _ in runs]
         row["compaction after"] = _est(sp["compaction_after"])
-        return row
+        per["compaction after"] = [c.after_mean.mean for _, c in runs]
+        return row, per
 
     names = ([f"{q} {n}" for n in FRONT_DEFINITIONS for q in ("V_cm", "V_br", "V_br/V_cm")]
              + ["compaction after"])
@@ -186,8 +192,9 @@ def mobility_study(out, members: int = 8, workers: int | None = None, scale: str
     def analyse(tc, dirs):
         rec, = REC.from_members([({TC_KEY: tc}, d) for d in dirs])
         v, s = REC.value(rec, REC.VELOCITY)
-        return {"intruder velocity": {"mean": v, "sem": s},
-                "stationary fraction": rec["stationary_fraction"]}
+        return ({"intruder velocity": {"mean": v, "sem": s},
+                 "stationary fraction": rec["stationary_fraction"]},
+                {"intruder velocity": [v for _, v in rec["member_velocities"]]})
 
     return _study("mobility", out, mobility_config(scale), tcs, members, workers, progress,
                   analyse, ["intruder velocity"])
@@ -195,10 +202,13 @@ def mobility_study(out, members: int = 8, workers: int | None = None, scale: str
 
 def shifts(rows, names) -> dict:
     """{name: {"pairs": [(t_c a, t_c b, (b - a)/sqrt(sem_a^2 + sem_b^2))], "max": the
-    largest |shift| (nan: none finite)}} between successive rows."""
+    largest |shift| (nan: none finite), "paired": [(t_c a, t_c b, mean(d)/sem(d))],
+    "paired_max"}} between successive rows, d = b_k - a_k the differences of the members k
+    run at both t_c (same seed and start: they share the start-state part of the spread,
+    which the combined sem counts twice)."""
     res = {}
     for n in names:
-        pairs = []
+        pairs, paired = [], []
         for a, b in zip(rows, rows[1:]):
             if n not in a or n not in b:
                 continue
@@ -206,9 +216,18 @@ def shifts(rows, names) -> dict:
             s = math.hypot(ea["sem"], eb["sem"])
             pairs.append((a["tc_time"], b["tc_time"],
                           (eb["mean"] - ea["mean"]) / s if s > 0 else math.nan))
-        fin = [abs(p[2]) for p in pairs if math.isfinite(p[2])]
-        res[n] = {"pairs": pairs, "max": max(fin) if fin else math.nan}
+            va, vb = a["per_member"][n], b["per_member"][n]
+            d = ensemble_mean([vb[k] - va[k] for k in va if k in vb])
+            paired.append((a["tc_time"], b["tc_time"],
+                           d.mean / d.sem if d.sem > 0 else math.nan))
+        res[n] = {"pairs": pairs, "max": _max_abs(pairs), "paired": paired,
+                  "paired_max": _max_abs(paired)}
     return res
+
+
+def _max_abs(pairs) -> float:
+    fin = [abs(p[2]) for p in pairs if math.isfinite(p[2])]
+    return max(fin) if fin else math.nan
 
 
 def _cell(e, digits: int = 4) -> str:
@@ -228,14 +247,17 @@ def table(result: dict) -> str:
         cells = [_cell(r[n], 3 if "fraction" in n else 4) if n in r else "-" for n in names]
         lines.append(f"| {r['tc_time']:g} | {r['members']} | {r['watchdog']} | "
                      + " | ".join(cells) + " |")
-    lines.append("")
-    lines.append("Largest shift between successive t_c, in combined sem "
-                 "(each pair: t_c a -> t_c b: (b - a)/sqrt(sem_a^2 + sem_b^2)):")
-    lines.append("")
-    for n in names:
-        sh = result["shifts"][n]
-        pairs = ", ".join(f"{a:g}->{b:g}: {s:+.2f}" for a, b, s in sh["pairs"])
-        lines.append(f"- {n}: max |shift| = {sh['max']:.2f} ({pairs})")
+    for key, what in (("pairs", "Largest shift between successive t_c, in combined sem (each "
+                                "pair: t_c a -> t_c b: (b - a)/sqrt(sem_a^2 + sem_b^2))"),
+                      ("paired", "The same, paired by member (mean/sem of the members' "
+                                 "differences b_k - a_k; member k runs from the same seed at "
+                                 "every t_c)")):
+        lines += ["", what + ":", ""]
+        for n in names:
+            sh = result["shifts"][n]
+            pairs = ", ".join(f"{a:g}->{b:g}: {s:+.2f}" for a, b, s in sh[key])
+            lines.append(f"- {n}: max |{'paired ' if key == 'paired' else ''}shift| = "
+                         f"{_max_abs(sh[key]):.2f} ({pairs})")
     return "\n".join(lines)
 
 
