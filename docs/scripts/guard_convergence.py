@@ -29,7 +29,10 @@ campaign's seeds depend on the member index only) and so their start placement, 
 the spread between members goes with it (the front's V_cm: member 2 is the slowest at every
 t_c). The combined sem counts that part twice, so the shifts are also given paired by
 member: mean/sem of the differences b_k - a_k. The numbers go to OUT/guard_convergence.json;
-docs/robustness.md ("Convergence as t_c -> 0") has the full-size result.
+docs/robustness.md ("Convergence as t_c -> 0") has the full-size result: at the default 4
+front members the sems are too unreliable for a 3-sem test (a 5.9 sem shift that 16 members
+do not confirm), so tests/test_guard_convergence.py grows both campaigns to 16 members
+(``--members 16`` here).
 """
 
 from __future__ import annotations
