@@ -36,6 +36,8 @@ def main():
     ap.add_argument("--n", type=int, default=20000)
     ap.add_argument("--duration", type=float, default=10.0)
     ap.add_argument("--equilibration", type=float, default=2.0)
+    ap.add_argument("--analyse-only", action="store_true",
+                    help="draw from the finished members, run nothing (failed ones stay)")
     a = ap.parse_args()
     exp = experiment("fig5", "paper")
     base = exp.config()
@@ -44,16 +46,23 @@ def main():
     grid = {"system.packing_fraction": a.etas, "intruder.force": a.forces}
     t0 = time.monotonic()
     camp = Campaign(a.out / "campaign", base, grid=grid, members=a.members, root_seed=0)
-    report = camp.run(workers=a.workers)
-    if not report.ok:
-        raise SystemExit(f"members not finished: {report.counts}; run the same command again")
-    members = [(m.point, member_dir(camp.dir, m.id)) for m in camp.members]
+    if a.analyse_only:
+        failed = camp.status()["failures"]
+    else:
+        failed = camp.run(workers=a.workers).failures
+    failed = [{"point": f["point"], "member": f["member"], "error": f["error"]}
+              for f in failed]
+    for f in failed:  # e.g. the watchdog in a box the intruder heats up: reported, not hidden
+        print(f"failed: {f['point']} member {f['member']}: {f['error'][:160]}")
+    members = [(m.point, member_dir(camp.dir, m.id)) for m in camp.members
+               if (member_dir(camp.dir, m.id) / "summary.json").exists()]
     fo = FIG.fig5(REC.from_members(members), a.out, stem="strong")
     from evmd.io.runfile import RunData
 
     cpu = sum(RunData(d).wall_seconds for _, d in members)
     fit = fo.data["fit"]
     out = {"data": _jsonable(fo.data), "grid": grid, "members": a.members, "base": base,
+           "failed": failed,
            "cost": {"runs": len(members), "cpu_seconds": cpu,
                     "wall_seconds": time.monotonic() - t0}}
     (a.out / "strong_result.json").write_text(json.dumps(out, indent=1))
