@@ -154,8 +154,42 @@ def test_fig5_scaling_and_beta(tmp_path, rng):
         assert float(r["scaled_force"]) == pytest.approx(float(r["force"]) / (vdr**2 * math.sqrt(eta)))
     fit = out.data["fit"]
     assert abs(fit.beta.mean - BETA) < 4 * fit.beta.sem and fit.f_min > 10
+    assert out.data["fit_accepted"]
     fr = _read(out.csv[1])[0]
     assert float(fr["beta"]) == fit.beta.mean
+    # each packing fraction alone: its strong-force regime has the same exponent
+    per = {float(r["packing_fraction"]): r for r in _read(out.csv[2])}
+    assert set(per) == set(MU)
+    for eta, b in out.data["beta_per_eta"].items():
+        assert abs(b.beta.mean - BETA) < 4 * b.beta.sem, eta
+        assert float(per[eta]["beta"]) == b.beta.mean
+
+
+def test_fig5_does_not_accept_a_law_over_less_than_a_decade(tmp_path):
+    """Points that do not collapse (what the paper's box gave at F <= 3e4): each eta has
+    v ~ F^0.7, and the scaled velocity at the largest force is the same (400 v_dr) for every
+    eta. The top scaled points of the three eta then lie within a factor 1.2 of scaled force
+    at one velocity and a power law through them alone passes chi^2 (beta = 0, chi^2 = 0);
+    fig5 must not draw that as the law (less than a decade), while each eta's own exponent
+    is 0.7."""
+    m_eff = 1.5625 / 2.5625
+    vdr = 1.0 / m_eff
+    recs = []
+    for eta in (0.5, 0.6, 0.7):
+        for f in (1e3, 3162.28, 1e4, 31622.8):
+            v = vdr * 400.0 * (f / 31622.8) ** 0.7
+            recs.append({"dynamics.restitution": 0.9, "system.packing_fraction": eta,
+                         "intruder.force": f, "members": 8,
+                         "intruder_velocity_mean_mean": v,
+                         "intruder_velocity_mean_sem": 0.01 * v,
+                         "kick_amplitude_mean": 1.0, "kick_amplitude_sem": 0.0})
+    out = FG.fig5(recs, tmp_path)
+    fit = out.data["fit"]
+    assert fit.p_value >= 0.01 and abs(fit.beta.mean) < 1e-6  # what the old rule drew
+    assert fit.f_max < FG.MIN_DECADES_FIT * fit.f_min
+    assert not out.data["fit_accepted"]
+    for b in out.data["beta_per_eta"].values():
+        assert b.beta.mean == pytest.approx(0.7, abs=1e-6)
 
 
 def test_fig6_two_temperatures(tmp_path, rng):

@@ -400,18 +400,24 @@ def _p_dr(rec) -> float:
     return theory.driving_amplitude(t, gamma, eps, w, theory.effective_mass(1.0, 1.5625))
 
 
+MIN_DECADES_FIT = 10.0
+"""fig5 draws the pooled power law only over at least this ratio of scaled forces"""
+
+
 def fig5(records, out_dir, restitution: float | None = 0.9, stem: str = "fig5"
          ) -> FigureOutput:
     """The scaled v(F) (paper Fig. 5): v/v_dr against F/(v_dr^2 eta^(1/2)) for every packing
     fraction, with the power law fitted to the pooled points of the strong-force regime
-    (``strong_force_regime`` on the collapsed points)."""
+    (``strong_force_regime`` on the collapsed points; drawn if accepted: p >= P_MIN over at
+    least a decade), and the exponent of each packing fraction alone (``beta_per_eta``,
+    figN_beta.csv: the strong-force regime of its own v(F), no scaling involved)."""
     out = _out(out_dir)
     recs = [r for r in records if restitution is None or REC.RESTITUTION not in r
             or math.isclose(r[REC.RESTITUTION], restitution)]
     m_eff = theory.effective_mass(1.0, 1.5625)
     fig = Figure(figsize=(7, 5))
     ax = fig.add_subplot()
-    rows, xs, ys, ss = [], [], [], []
+    rows, xs, ys, ss, per_eta = [], [], [], [], {}
     for eta, grp in REC.group(recs, REC.ETA).items():
         grp = sorted(grp, key=lambda r: r[REC.FORCE])
         p_dr = _p_dr(grp[0])
@@ -422,6 +428,10 @@ def fig5(records, out_dir, restitution: float | None = 0.9, stem: str = "fig5"
         rows += [(eta, fi, p_dr, xi, yi, si, mi) for fi, xi, yi, si, mi in
                  zip(sp.f, x, y, ys_, ym)]
         xs.append(x), ys.append(y), ss.append(ym)
+        try:  # the exponent of this packing fraction alone (the scaling does not enter)
+            per_eta[eta] = RS.strong_force_regime(sp.f, sp.v, sp.sem_model)
+        except ValueError:
+            pass
     fit = None
     if xs:
         x, y, s = np.concatenate(xs), np.concatenate(ys), np.concatenate(ss)
@@ -430,8 +440,11 @@ def fig5(records, out_dir, restitution: float | None = 0.9, stem: str = "fig5"
         except ValueError:
             fit = None
     # the pooled points may reject every power law (points of different eta not collapsed,
-    # or still in the crossover): then the fit is reported but not drawn as the law
-    accepted = fit is not None and np.isfinite(fit.p_value) and fit.p_value >= RS.P_MIN
+    # or still in the crossover): then the fit is reported but not drawn as the law; nor is
+    # a law over less than a decade of scaled force (the top points of several eta at one
+    # force can pass together and say nothing about an exponent)
+    accepted = (fit is not None and np.isfinite(fit.p_value) and fit.p_value >= RS.P_MIN
+                and fit.f_max >= MIN_DECADES_FIT * fit.f_min)
     if accepted:
         xx = np.logspace(np.log10(fit.f_min), np.log10(fit.f_max), 50)
         ax.plot(xx, fit(xx), "k-", lw=1.2,
@@ -450,7 +463,12 @@ def fig5(records, out_dir, restitution: float | None = 0.9, stem: str = "fig5"
                                              fit.log_prefactor.mean, fit.log_prefactor.sem,
                                              fit.f_min, fit.f_max, fit.n, fit.chi2, fit.dof,
                                              fit.p_value)])
-    return FigureOutput(png, [c, cf], {"fit": fit, "fit_accepted": bool(accepted)})
+    cb = _write_csv(out / f"{stem}_beta.csv", ("packing_fraction", "beta", "beta_sem",
+                                                "force_min", "force_max", "points", "p_value"),
+                    [(eta, b.beta.mean, b.beta.sem, b.f_min, b.f_max, b.n, b.p_value)
+                     for eta, b in per_eta.items()])
+    return FigureOutput(png, [c, cf, cb], {"fit": fit, "fit_accepted": bool(accepted),
+                                           "beta_per_eta": per_eta})
 
 
 def fig6(records, out_dir, stem: str = "fig6") -> FigureOutput:
