@@ -138,3 +138,28 @@ def test_temperatures_collapse_at_high_force_and_cold_is_more_mobile():
         mob[(eta, temp)] = (fit["linear"]["mobility"]["mean"], fit["linear"]["mobility"]["sem"])
     (mc, sc), (mh, sh) = mob[(0.6, 0.04)], mob[(0.6, 1.0)]
     assert (mc - mh) / math.hypot(sc, sh) > 3, mob
+
+
+def test_one_strong_force_exponent_for_every_packing_fraction_in_the_papers_box():
+    """Sec. 4.2.2: one power law v ~ F^beta for every eta at strong forces. On the output of
+    `python docs/scripts/strong_force.py --out DIR` (N = 20000, F = 1e3 ... 3.16e4, 3
+    members; DIR = $EVMD_STRONG_OUT, else ./strong): the exponents of the packing fractions
+    whose own power law is accepted (p >= 0.01) agree with one value (chi^2 at 99.9%). The
+    value itself is 0.71 here against the paper's 0.55 (docs/paper.md says why that is not
+    asserted)."""
+    import json
+
+    out = Path(os.environ.get("EVMD_STRONG_OUT", "strong"))
+    path = out / "strong_result.json"
+    if not path.exists():
+        pytest.skip(f"no {path}: run `python docs/scripts/strong_force.py --out {out}` "
+                    f"(about 35 min on 2 cores)")
+    per = json.loads(path.read_text())["data"]["beta_per_eta"]
+    acc = [b for b in per.values() if b["p_value"] is not None and b["p_value"] >= 0.01]
+    assert len(acc) >= 3, per
+    beta = np.array([b["beta"]["mean"] for b in acc])
+    sem = np.array([b["beta"]["sem"] for b in acc])
+    w = 1 / sem**2
+    mean = np.sum(w * beta) / np.sum(w)
+    chi2 = float(np.sum(w * (beta - mean) ** 2))
+    assert stats.chi2.sf(chi2, len(beta) - 1) > 1e-3, (beta, sem)
