@@ -20,13 +20,13 @@ are the ones the error bars imply, and chi^2 with its p-value tests the model.
   thermal velocity v_th = sqrt(2 T / m_0) (paper: ~0.7 at T = 1).
 * the paper's scaling (Fig. 5): v / v_dr against F / (v_dr^2 eta^(1/2)), v_dr = p_dr/m_eff.
 
-With few members per point (4 at the medium scale) each point's sem is itself uncertain by
-~40% (3 degrees of freedom), and a point whose members happen to agree gets a tiny sem and
+With few members per point (8 at the medium scale) each point's sem is itself uncertain by
+~27% (7 degrees of freedom), and a point whose members happen to agree gets a tiny sem and
 pulls a weighted fit. ``pooled_sem`` replaces the per-point sems of one state point by a
 smooth error model fitted to all of them by maximum likelihood, var(v) = a + b F^c (thermal
-scatter plus a part growing with the drive). The members of one campaign share their seed and start state
-across forces (common random numbers), so the points of one state point are correlated and
-the fit's sem, which assumes independent points, is not the mobility's error:
+scatter plus a part growing with the drive). The members of one campaign share their seed
+and start state across forces (common random numbers), so the points of one state point are
+correlated and the fit's sem, which assumes independent points, is not the mobility's error:
 ``member_mobility`` fits each member's own v_k(F) with the same weights and takes the mean
 and sem of the member slopes mu_k, which carries that correlation.
 """
@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from evmd.analysis.fits import weighted_least_squares
-from evmd.analysis.statistics import Estimate
+from evmd.analysis.statistics import Estimate, ensemble_mean
 
 P_MIN = 0.01
 Z_CURVATURE = 3.0
@@ -179,8 +179,6 @@ def member_mobility(force, velocities, v_sem, f_max: float) -> Estimate:
         if k.any():
             w = f[k] ** 2 / s[k] ** 2
             mus.append(float(np.sum(f[k] * vk[k] / s[k] ** 2) / np.sum(w)))
-    from evmd.analysis.statistics import ensemble_mean
-
     return ensemble_mean(mus)
 
 
