@@ -66,3 +66,31 @@ def test_long_inelastic_driven_run_has_no_overlaps(boundary, intruder):
     assert len(tree.gaps) == len(a["min_gap"]) and min(tree.gaps) > -1e-10
     # the tree sees pairs up to 2 r_max apart; none may be closer than the engine's minimum
     assert np.all(a["min_gap"] <= np.array(tree.gaps) + 1e-12)
+
+
+def test_a_run_stopped_by_the_watchdog_keeps_its_observables(tmp_path):
+    """evmd.run stopped by the watchdog (inelastic collapse without a guard: eps = 0.1, no
+    driving, stops near t = 0.56) writes DIR/stopped.h5 with the observables sampled up to
+    the stop, which the error names; run.h5 keeps the start checkpoint, and an overwriting
+    run clears the file."""
+    import evmd
+    from evmd.io.runfile import read_stopped
+
+    cfg = {"system": {"n": 300, "packing_fraction": 0.5},
+           "dynamics": {"restitution": 0.1, "friction": 0.0, "collapse_guard": "none"},
+           "driving": {"kind": "none"},
+           "run": {"duration": 200.0, "equilibration": 0.0, "sample_interval": 0.01}}
+    with pytest.raises(SimulationError, match="watchdog") as err:
+        evmd.run(cfg, tmp_path / "r")
+    assert "stopped.h5" in str(err.value)
+    obs, attrs = read_stopped(tmp_path / "r")
+    assert "watchdog" in attrs["error"] and attrs["format"] == "evmd-stopped"
+    t = obs["time"]
+    assert len(t) >= 10 and np.allclose(np.diff(t), 0.01)
+    assert 0 < t[-1] < 200.0 and np.all(np.isfinite(obs["temperature"]))
+    assert obs["temperature"][-1] < obs["temperature"][0]  # it cooled on its way to collapse
+    assert (tmp_path / "r" / "run.h5").exists()
+    cfg["dynamics"]["collapse_guard"] = "tc"
+    cfg["run"]["duration"] = 0.1
+    evmd.run(cfg, tmp_path / "r", overwrite=True)
+    assert not (tmp_path / "r" / "stopped.h5").exists()

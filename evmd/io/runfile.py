@@ -137,6 +137,39 @@ class RunFile:
         self.writes += 1
 
 
+STOPPED_FILE = "stopped.h5"
+"""DIR/stopped.h5: the observables of a run that the dynamics stopped (watchdog, NaN)"""
+
+
+def write_stopped(out_dir, sim, sampler, error: str) -> Path:
+    """Write ``DIR/stopped.h5`` atomically: the observables sampled up to the stop (H5MD
+    elements, as in run.h5), the error, the counters and the config. No state: at such a stop
+    the particles are not synchronised, and run.h5 keeps the last checkpoint."""
+    path = Path(out_dir) / STOPPED_FILE
+    arrays = sampler.arrays()
+    with atomic_h5(path) as h5:
+        a = h5.attrs
+        a["format"] = "evmd-stopped"
+        a["version"] = __version__
+        a["config"] = sim.config.to_json()
+        a["error"] = str(error)
+        a["counters"] = _json(sim.counters)
+        a["written"] = _now()
+        write_metadata(h5)
+        write_observables(h5.create_group("observables"), arrays, sampler.interval)
+    return path
+
+
+def read_stopped(path) -> tuple[dict, dict]:
+    """(observables, attrs) of a stopped.h5 (write_stopped); ``path``: the file or its run
+    directory."""
+    p = Path(path)
+    if p.is_dir():
+        p = p / STOPPED_FILE
+    with h5py.File(p, "r") as h5:
+        return read_observables(h5["observables"]), {k: v for k, v in h5.attrs.items()}
+
+
 def run_path(path) -> Path:
     """``DIR/run.h5`` for a run directory, the path itself for a file."""
     p = Path(path)

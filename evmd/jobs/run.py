@@ -39,14 +39,15 @@ from evmd.io.checkpoint import (
     replace_atomically,
 )
 from evmd.io.integrity import DAMAGED_SUFFIX, PREV_FILE, DamagedRunError
-from evmd.io.runfile import (RUN_FILE, DamagedRunFileError, RunData, RunFile, RunFileError,
-                              read_resume_point, referenced_segments)
+from evmd.io.runfile import (RUN_FILE, STOPPED_FILE, DamagedRunFileError, RunData, RunFile,
+                              RunFileError, read_resume_point, referenced_segments,
+                              write_stopped)
 from evmd.io.trajectory import TRAJ_DIR, TrajectoryWriter, clean_segments, is_segment_file
 from evmd.operations.checkpointer import Checkpointer
 from evmd.operations.progress import ProgressReporter
 from evmd.operations.sampler import Sampler
 from evmd.operations.sampler import observables as sample_observables
-from evmd.simulation import Simulation
+from evmd.simulation import Simulation, SimulationError
 
 
 class RunExistsError(FileExistsError):
@@ -119,7 +120,7 @@ def _check_out_dir(out: Path, overwrite: bool):
 
 def _clear_run(out: Path):
     """Remove a previous run's files (only ours) from ``out``."""
-    for name in (RUN_FILE, PREV_FILE):
+    for name in (RUN_FILE, PREV_FILE, STOPPED_FILE):
         (out / name).unlink(missing_ok=True)
         remove_stale_tmp(out, name)
     clean_segments(out, keep=())
@@ -168,6 +169,14 @@ def _drive(sim, checkpointer, quiet, progress_interval, stream, first_write=Fals
                 traj.abort()
             with contextlib.suppress(OSError):
                 clean_segments(runfile.dir, referenced_segments(runfile.dir))
+        if isinstance(exc, SimulationError):  # what led to it is what one wants to see
+            try:
+                where = write_stopped(runfile.dir, sim, checkpointer.sampler, str(exc))
+            except OSError:
+                raise exc from None
+            raise SimulationError(f"{exc}; the observables up to the stop are in {where} "
+                                  f"(evmd.io.runfile.read_stopped), run.h5 holds the last "
+                                  f"checkpoint") from None
         if isinstance(exc, OSError):
             raise RunWriteError(f"writing {runfile.dir} failed ({os_error_text(exc)}"
                                 f"{_space_needed(exc, sim, runfile, traj)}); run.h5 holds the "
