@@ -31,6 +31,7 @@ import numpy as np
 from evmd.campaign import Campaign
 from evmd.campaign.core import member_dir
 from evmd.config import ConfigError
+from evmd.io.runfile import RunData
 from evmd.paper import figures as FIG
 from evmd.paper import records as REC
 from evmd.paper.experiments import FIGURES, experiment
@@ -84,27 +85,21 @@ def _campaign(directory: Path, config: dict, grid: dict, members: int, run_kw: d
 
 
 def _cpu_seconds(members) -> float:
-    from evmd.io.runfile import RunData
-
     return float(sum(RunData(d).wall_seconds for _, d in members))
 
 
-def _analyse(figure, exp, where, members, cpu, runs, run_kw):
-    """The figure from its finished members: (FigureOutput, cpu, runs), fig4 with its inset
-    run (run here) and its cost added."""
+def _analyse(figure, exp, where, members, inset=None):
+    """The figure (FigureOutput) from its finished members; ``inset``: fig4's inset
+    observables."""
     dirs = [d for _, d in members]
     if figure == "fig1":
-        return FIG.fig1(dirs[0], where, times=exp.extra["times"]), cpu, runs
+        return FIG.fig1(dirs[0], where, times=exp.extra["times"])
     if figure == "fig2":
-        return FIG.fig2(dirs, where, bins=exp.extra.get("bins", 50)), cpu, runs
+        return FIG.fig2(dirs, where, bins=exp.extra.get("bins", 50))
     recs = REC.from_members(members)
     if figure == "fig4":
-        from evmd.io.runfile import RunData
-
-        _, inset = _campaign(where / "inset", exp.extra["inset"], {}, 1, run_kw)
-        fo = FIG.fig4(recs, where, inset=RunData(inset[0][1]).observables)
-        return fo, cpu + _cpu_seconds(inset), runs + 1
-    return FIG.FIGURE_FUNCTIONS[figure](recs, where), cpu, runs
+        return FIG.fig4(recs, where, inset=inset)
+    return FIG.FIGURE_FUNCTIONS[figure](recs, where)
 
 
 def make(figure: str, scale: str, out, **run_kw) -> dict:
@@ -130,8 +125,14 @@ def make(figure: str, scale: str, out, **run_kw) -> dict:
         _, members = _campaign(where / "campaign", exp.base, exp.grid, exp.members, run_kw)
     cpu = _cpu_seconds(members)
     runs = len(members)
+    inset = None
+    if "inset" in exp.extra:  # fig4: one run from the force switch-on
+        _, ins = _campaign(where / "inset", exp.extra["inset"], {}, 1, run_kw)
+        inset = RunData(ins[0][1]).observables
+        cpu += _cpu_seconds(ins)
+        runs += 1
     try:
-        fo, cpu, runs = _analyse(figure, exp, where, members, cpu, runs, run_kw)
+        fo = _analyse(figure, exp, where, members, inset)
     except ValueError as exc:  # the analysis cannot use these runs: say so, keep them
         raise PaperRunError(f"{figure} ({scale}): the analysis of the finished runs failed: "
                             f"{exc}; the runs are kept in {where}") from None
