@@ -35,6 +35,7 @@ CONTACT_MODELS = ("jenkins-mancini", "luding")
 AMPLITUDE_MODELS = ("enskog", "measured")
 INTRUDER_POSITIONS = ("center", "left")
 FORCE_MODELS = ("exact", "kicks")
+PRESSED_CONTACTS = ("impulses", "bounce")
 PACKING_PROTOCOLS = ("lubachevsky-stillinger",)
 EQUILIBRATION_DYNAMICS = ("elastic", "run")
 
@@ -133,8 +134,14 @@ class Intruder:
     """how the force acts: "exact" (integrated exactly between events, no kicks) | "kicks"
     (the paper's kicks F Delta t every kick_interval, Eq. 3)"""
     kick_interval: Any = "auto"
-    """[time] force_model = "kicks": Delta t of the kicks F Delta t: "auto" (1e-4/omega_E) or a
-    number"""
+    """[time] Delta t of the kicks F Delta t: "auto" (1e-4/omega_E) or a number; with
+    force_model = "kicks" every Delta t, with "exact" only in pressed contacts"""
+    pressed_contacts: str = "impulses"
+    """force_model = "exact", a contact the force presses (after a collision the pair would
+    meet again within kick_interval): "impulses" (the intruder takes the force as kicks
+    F Delta t, midpoint rule, its impulse F t still exact, until it flies a kick interval
+    without a collision; docs/driving.md) | "bounce" (the force acts continuously there too:
+    the contact chatters at the collapse guard's time scale)"""
     position: Any = "center"
     """"center" | "left" (near the left end, for the momentum front) | [x, z] in [R_s]"""
     force_off_equilibration: float = 0.0
@@ -511,6 +518,8 @@ def validate(cfg: Config, plan: bool = True) -> None:
     _check("intruder.force", it.force, _finite(it.force), "a finite number")
     _check("intruder.force_model", it.force_model, it.force_model in FORCE_MODELS,
            " | ".join(FORCE_MODELS))
+    _check("intruder.pressed_contacts", it.pressed_contacts,
+           it.pressed_contacts in PRESSED_CONTACTS, " | ".join(PRESSED_CONTACTS))
     _check("intruder.kick_interval", it.kick_interval,
            it.kick_interval == "auto" or (_finite(it.kick_interval) and it.kick_interval > 0),
            '"auto" or a finite number > 0 [time]')

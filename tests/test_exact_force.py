@@ -102,8 +102,9 @@ def test_engine_shadows_naive_forced_reference(boundary, force, eps, gamma, rng)
     (chaos amplifies round-off ~10x per collision, so free runs of two codes diverge)."""
     n = 20
     st = _small_system(rng, n, boundary, 0.3)
+    # the force continuous everywhere, as the reference has it (no pressed-contact impulses)
     sim = make_sim(st, restitution=eps, friction=gamma, dynamics={"collapse_guard": "none"},
-                   intruder={"enabled": True, "force": force})
+                   intruder={"enabled": True, "force": force, "pressed_contacts": "bounce"})
     assert sim.prm.exact_force_x == force
     stepper = ForcedStepper(sim, epoch=0.25)
     fvec = np.zeros((n + 1, 2))
@@ -336,6 +337,9 @@ def test_summary_names_the_force_model(tmp_path):
     ({"force_model": 3}, r"intruder.force_model must be a string"),
     ({"force": math.inf}, r"intruder.force = inf is not allowed"),
     ({"force": math.nan}, r"intruder.force = nan is not allowed"),
+    ({"pressed_contacts": "rest"}, r"intruder.pressed_contacts = 'rest' is not allowed; "
+                                   r"allowed: impulses \| bounce"),
+    ({"pressed_contacts": True}, r"intruder.pressed_contacts must be a string"),
 ])
 def test_bad_force_model_input_is_refused_in_one_line(intruder, match):
     with pytest.raises(ConfigError, match=match) as exc:

@@ -57,6 +57,10 @@ KEYS = {
     "intruder_force_model": ("", 'how the force acted: "exact" (integrated exactly) or "kicks" '
                                  "(F Delta t every intruder_kick_interval, Eq. 3)"),
     "intruder_kick_interval": ("time", "Delta t of the force kicks"),
+    "intruder_pressed_interval": ("time", 'force_model = "exact": Delta t of the impulses '
+                                          "F Delta t in pressed contacts"),
+    "intruder_pressed_contacts": ("", "contacts the force pressed (they took it as impulses)"),
+    "intruder_pressed_kicks": ("", "impulses F Delta t given in pressed contacts"),
     "mobility": ("time/m_s", "intruder_velocity_mean / intruder_force"),
     "intruder_free_velocity": ("R_s/time", "F / (m_0 gamma): the intruder alone in friction"),
     "kick_amplitude": ("m_s R_s/time", "p_dr of Eq. 7"),
@@ -79,6 +83,7 @@ NOT_APPLICABLE = {
     "time": "no samples stored yet",
     "intruder_force_model": "no force on the intruder",
     "intruder_kick_interval": 'force_model = "exact": no force kicks',
+    "intruder_pressed_interval": 'force_model = "kicks" or pressed_contacts = "bounce"',
 }
 
 
@@ -132,6 +137,9 @@ def summarize(run) -> dict:
     out["temperature_target"] = cfg.driving.temperature
     if len(t):
         _sample_means(out, obs, cfg, der, t, n)
+    if out.get("intruder_pressed_interval") is not None:
+        out["intruder_pressed_contacts"] = int(run.counters.get("pressed_contacts", 0))
+        out["intruder_pressed_kicks"] = int(run.counters.get("pressed_kicks", 0))
     for k in ("kick_amplitude", "kick_frequency", "enskog_frequency", "packing_fraction"):
         if k in der:
             out[k] = der[k]
@@ -180,6 +188,10 @@ def _sample_means(out, obs, cfg, der, t, n):
         kicks = dt is not None and math.isfinite(float(dt))
         out["intruder_force_model"] = "kicks" if kicks else ("exact" if f != 0 else None)
         out["intruder_kick_interval"] = float(dt) if kicks else None
+        pdt = der.get("pressed_interval")
+        pressed = pdt is not None and math.isfinite(float(pdt))
+        # exact force: the impulse interval of pressed contacts, and how many there were
+        out["intruder_pressed_interval"] = float(pdt) if pressed else None
         if f != 0:
             out["mobility"] = v.mean / f
             out["mobility_sem"] = v.sem / abs(f)

@@ -36,9 +36,10 @@ from .dynamics import (
 from .interactions import collide, wall_restitution_for
 from .layout import (
     C_COLLISIONS, C_CROSSINGS, C_EVENTS, C_FORCE_KICKS, C_GUARDED, C_KICK_FALLBACK, C_KICKS,
-    C_STALE, C_WALL, CELL, COLL_S, COUNT, CROSS_DIR, CROSS_S, F_FORCE_IMPULSE_X,
+    C_PRESSED_CONTACTS, C_PRESSED_KICKS, C_STALE, C_WALL, CELL, COLL_S, COUNT, CROSS_DIR, CROSS_S, F_FORCE_IMPULSE_X,
     F_FORCE_IMPULSE_Z, F_KICK_ENERGY, F_VIRIAL, F_WALL_IMPULSE, FORCE_S, FORCE_T, INV_MASS,
-    KICK_S, KICK_T, LARGE, LAST_COLL, MASS, NO_PARTNER, NXT, PARTNER, PCOUNT, RADIUS,
+    KICK_S, KICK_T, LARGE, LAST_COLL, MASS, NO_PARTNER, NXT, PARTNER, PCOUNT, PRESSED,
+    PRESSED_HIT, RADIUS,
     SCLOCK, SPECIES, ST_BUDGET, ST_DONE, ST_NAN, ST_WATCHDOG, UX, UZ, WALL_XHI, WALL_XLO,
     WALL_ZHI, WALL_ZLO, X, Z,
 )
@@ -154,8 +155,20 @@ def _exact(prm):
 
 
 @kernel(inline=True)
-def _accel(pf, prm, j):
-    """Acceleration F/m of large particle j [R_s/time^2]."""
+def _force_accel(pf, pi, prm, j):
+    """Acceleration F/m [R_s/time^2] the exact force gives particle j (0 for a fluid disk),
+    whether it acts continuously or, in a pressed contact, in impulses."""
+    if pi[j, LARGE] == 0:
+        return 0.0, 0.0
+    return prm.exact_force_x * pf[j, INV_MASS], prm.exact_force_z * pf[j, INV_MASS]
+
+
+@kernel(inline=True)
+def _accel(pf, pi, prm, j):
+    """Acceleration of large particle j along its path between events [R_s/time^2]: F/m, or
+    0 in a pressed contact (the force then arrives in impulses, _pressed_kick)."""
+    if pi[j, PRESSED] != 0:
+        return 0.0, 0.0
     return prm.exact_force_x * pf[j, INV_MASS], prm.exact_force_z * pf[j, INV_MASS]
 
 
@@ -164,7 +177,7 @@ def _move(pf, pi, prm, i, s):
     """Stream particle i to s: on its straight line in s, or, a large particle under the exact
     force, on its exact path (the force included in its scaled velocity)."""
     if _exact(prm) and pi[i, LARGE] != 0:
-        ax, az = _accel(pf, prm, i)
+        ax, az = _accel(pf, pi, prm, i)
         forced_stream(pf, i, s, ax, az, prm.gamma)
     else:
         stream(pf, i, s)
@@ -181,7 +194,7 @@ def _store_collision_s(pe, pi, link, i, sc, bestj):
 
 
 @kernel(inline=True)
-def _scan_large_exact(pf, pe, large_ids, prm, i, s, xi, zi, uxi, uzi, axi, azi, ri, cap_s):
+def _scan_large_exact(pf, pe, pi, large_ids, prm, i, s, xi, zi, uxi, uzi, axi, azi, ri, cap_s):
     """Earliest contact (absolute s, partner) of particle i, at (xi, zi) with scaled velocity
     (uxi, uzi) and acceleration (axi, azi) at s, with the (forced) large particles.
 
@@ -199,7 +212,7 @@ def _scan_large_exact(pf, pe, large_ids, prm, i, s, xi, zi, uxi, uzi, axi, azi, 
         cap = min(cap_s, best, _earliest(pe, j))
         if cap <= s:
             continue
-        ajx, ajz = _accel(pf, prm, j)
+        ajx, ajz = _accel(pf, pi, prm, j)
         xj, zj, uxj, uzj = forced_position_at(pf, j, s, ajx, ajz, g)
         dx = minimum_image(xi - xj, prm.lx, prm.periodic_x)
         dz = minimum_image(zi - zj, prm.lz, prm.periodic_z)
@@ -222,7 +235,7 @@ def _predict_forced(pf, pe, pi, cal, head, link, large_ids, prm, i, s):
     near s = 1/gamma, where rescaled time loses its resolution."""
     g = prm.gamma
     f = 1.0 - g * s
-    ax, az = _accel(pf, prm, i)
+    ax, az = _accel(pf, pi, prm, i)
     x = pf[i, X]
     z = pf[i, Z]
     vx = pf[i, UX] * f
@@ -259,7 +272,7 @@ def _predict_forced(pf, pe, pi, cal, head, link, large_ids, prm, i, s):
         if t < bt:
             bt = t
             bj = WALL_ZLO if side == 0 else WALL_ZHI
-    cap = min(tc, ds_to_tau(pe[i, KICK_S] - s, s, g))
+    cap = min(tc, ds_to_tau(min(pe[i, KICK_S], pe[i, FORCE_S]) - s, s, g))
     lam = flight_E(min(bt, cap), g)  # the horizon as E(tau), as forced_pair_tau takes it
     xlo, xhi, xw, zlo, zhi, zw = block_of(pi, prm, i)
     for kz in range(zlo, zhi + 1):
@@ -279,7 +292,7 @@ def _predict_forced(pf, pe, pi, cal, head, link, large_ids, prm, i, s):
                     lam = flight_E(min(bt, cap), g)
                 j = link[j, NXT]
     sb = s + tau_to_ds(bt, s, g)
-    sl, jl = _scan_large_exact(pf, pe, large_ids, prm, i, s, x, z, pf[i, UX], pf[i, UZ], ax, az,
+    sl, jl = _scan_large_exact(pf, pe, pi, large_ids, prm, i, s, x, z, pf[i, UX], pf[i, UZ], ax, az,
                                r, min(sb, s + tau_to_ds(cap, s, g)))
     if sl < sb:
         sb = sl
@@ -322,7 +335,7 @@ def _predict_exact(pf, pe, pi, cal, head, link, large_ids, prm, i, s):
     sb = event_s(s, best, prm.gamma)
     if sb == INF:
         bestj = NO_PARTNER
-    sl, jl = _scan_large_exact(pf, pe, large_ids, prm, i, s, x, z, pf[i, UX], pf[i, UZ], 0.0, 0.0,
+    sl, jl = _scan_large_exact(pf, pe, pi, large_ids, prm, i, s, x, z, pf[i, UX], pf[i, UZ], 0.0, 0.0,
                                r, min(sb, pe[i, CROSS_S], pe[i, KICK_S]))
     if sl < sb:
         sb = sl
@@ -355,7 +368,7 @@ def _crossing_exact(pf, pe, pi, cal, head, link, large_ids, counters, prm, i, s)
                                  bestj, _pair_ds)
     _store_crossing(pf, pe, pi, prm, i, s)
     sb = event_s(s, best, prm.gamma)
-    sl, jl = _scan_large_exact(pf, pe, large_ids, prm, i, s, pf[i, X], pf[i, Z], pf[i, UX],
+    sl, jl = _scan_large_exact(pf, pe, pi, large_ids, prm, i, s, pf[i, X], pf[i, Z], pf[i, UX],
                                pf[i, UZ], 0.0, 0.0, pf[i, RADIUS],
                                min(sb, pe[i, COLL_S], pe[i, CROSS_S], pe[i, KICK_S]))
     if sl < sb:
@@ -366,6 +379,102 @@ def _crossing_exact(pf, pe, pi, cal, head, link, large_ids, counters, prm, i, s)
     _set_key(pe, cal, i)
 
 
+# ----------------------------------------------------------------------------- pressed contacts
+# Under the exact force an intruder pressing a disk (or a wall) ahead of it would re-collide
+# ever faster, like a ball bouncing under gravity (docs/driving.md). A collision after which
+# the force would bring the pair together again within pressed_interval (free flight: after
+# 2 g_n/|a_n|, g_n the separating normal speed, a_n < 0 the force's relative normal
+# acceleration) starts a pressed contact: the forced particle flies straight and takes the
+# force as impulses F Delta t at t_in + (k - 1/2) Delta t (the paper's kicks, midpoint rule),
+# until it has flown one interval without a collision; then, and at every epoch end, the
+# impulse F (t - t_in - k Delta t) completes the force's impulse to F (t - t_in) exactly and
+# the exact path resumes. A mode change happens only at an event of the particle, after which
+# it is predicted anew (its COUNT changed), as after a collision.
+@kernel(inline=True)
+def _meets_again(prm, gn, an):
+    """True if a pair separating at true normal speed gn [R_s/time] under relative normal
+    acceleration an [R_s/time^2] (< 0: pressed together) meets again within pressed_interval
+    (without friction, which only brings it back sooner)."""
+    return an < 0.0 and 2.0 * gn < -an * prm.pressed_interval
+
+
+@kernel(inline=True)
+def _enter_pressed(pe, pi, counters, prm, q, s):
+    """Particle q (streamed to s, at its exact path's velocity) starts a pressed contact."""
+    pi[q, PRESSED] = 1
+    pi[q, PRESSED_HIT] = 1
+    pe[q, FORCE_T] = t_of_s(s, prm.gamma) + 0.5 * prm.pressed_interval
+    pe[q, FORCE_S] = s_of_t(pe[q, FORCE_T], prm.gamma)
+    counters[C_PRESSED_CONTACTS] += 1
+
+
+@kernel(inline=True)
+def _pressed_collided(pe, pi, counters, prm, q, s, pressed):
+    """After a collision of large particle q: a pressed contact goes on, or starts."""
+    if pi[q, PRESSED] != 0:
+        pi[q, PRESSED_HIT] = 1
+    elif pressed:
+        _enter_pressed(pe, pi, counters, prm, q, s)
+
+
+@kernel
+def _pressed_after_pair(pf, pe, pi, counters, prm, i, j, s, dx, dz):
+    """Pressed-contact bookkeeping after the collision of i and j (one of them large; dx, dz =
+    r_i - r_j at contact, velocities already changed)."""
+    r = math.sqrt(dx * dx + dz * dz)
+    nx = dx / r
+    nz = dz / r
+    f = decay(s, prm.gamma)
+    gn = ((pf[i, UX] - pf[j, UX]) * nx + (pf[i, UZ] - pf[j, UZ]) * nz) * f
+    aix, aiz = _force_accel(pf, pi, prm, i)
+    ajx, ajz = _force_accel(pf, pi, prm, j)
+    pressed = _meets_again(prm, gn, (aix - ajx) * nx + (aiz - ajz) * nz)
+    if pi[i, LARGE] != 0:
+        _pressed_collided(pe, pi, counters, prm, i, s, pressed)
+    if pi[j, LARGE] != 0:
+        _pressed_collided(pe, pi, counters, prm, j, s, pressed)
+
+
+@kernel
+def _pressed_after_wall(pf, pe, pi, counters, prm, i, s, axis, low):
+    """Pressed-contact bookkeeping after large particle i bounced off a wall (``low``: the wall
+    at 0 of ``axis``; velocity already reflected)."""
+    inward = 1.0 if low else -1.0
+    ax, az = _force_accel(pf, pi, prm, i)
+    a = ax if axis == 0 else az
+    gn = pf[i, UX + axis] * inward * decay(s, prm.gamma)
+    _pressed_collided(pe, pi, counters, prm, i, s, _meets_again(prm, gn, a * inward))
+
+
+@kernel(inline=True)
+def _release(pf, pe, pi, link, prm, i, s):
+    """End the pressed contact of i (streamed to s): the impulse F (t - FORCE_T + Delta t/2)
+    = F (t - t_in - k Delta t) after k kicks makes the force's impulse since t_in F (t - t_in)
+    exactly (it is in [-F Delta t/2, F Delta t/2)); i is back on its exact path."""
+    c = t_of_s(s, prm.gamma) - pe[i, FORCE_T] + 0.5 * prm.pressed_interval
+    apply_impulse(pf, pe, link, prm, i, s, prm.exact_force_x * c, prm.exact_force_z * c)
+    pe[i, FORCE_T] = INF
+    pe[i, FORCE_S] = INF
+    pi[i, PRESSED] = 0
+    pi[i, PRESSED_HIT] = 0
+
+
+@kernel
+def _pressed_kick(pf, pe, pi, link, counters, prm, i, s):
+    """The force's impulse F Delta t to particle i in a pressed contact, or, if i has not
+    collided since the last one, the end of the contact (_release: then the half kick)."""
+    stream(pf, i, s)  # straight: no continuous force in a pressed contact
+    if pi[i, PRESSED_HIT] == 0:
+        _release(pf, pe, pi, link, prm, i, s)
+        return
+    pi[i, PRESSED_HIT] = 0
+    dt = prm.pressed_interval
+    apply_impulse(pf, pe, link, prm, i, s, prm.exact_force_x * dt, prm.exact_force_z * dt)
+    counters[C_PRESSED_KICKS] += 1
+    pe[i, FORCE_T] += dt
+    pe[i, FORCE_S] = s_of_t(pe[i, FORCE_T], prm.gamma)
+
+
 # ----------------------------------------------------------------------------- event handlers
 @kernel
 def _pair_collision(pf, pe, pi, link, counters, accum, pairs, prm, i, j, s):
@@ -374,6 +483,8 @@ def _pair_collision(pf, pe, pi, link, counters, accum, pairs, prm, i, j, s):
     dx = minimum_image(pf[i, X] - pf[j, X], prm.lx, prm.periodic_x)
     dz = minimum_image(pf[i, Z] - pf[j, Z], prm.lz, prm.periodic_z)
     impulse, guarded = collide(pf, pe, i, j, s, dx, dz, prm)
+    if _exact(prm) and prm.pressed_interval < INF and (pi[i, LARGE] != 0 or pi[j, LARGE] != 0):
+        _pressed_after_pair(pf, pe, pi, counters, prm, i, j, s, dx, dz)
     counters[C_COLLISIONS] += 1
     if guarded:
         counters[C_GUARDED] += 1
@@ -400,6 +511,9 @@ def _wall_collision(pf, pe, pi, link, counters, accum, prm, i, code, s):
         eps, guarded = wall_restitution_for(pf, pe, i, s, u * f, prm)
         du = reflect(pf, i, axis, eps)
         accum[F_WALL_IMPULSE] += pe[i, MASS] * du * f
+        if _exact(prm) and prm.pressed_interval < INF and pi[i, LARGE] != 0:
+            _pressed_after_wall(pf, pe, pi, counters, prm, i, s, axis,
+                                code == WALL_XLO or code == WALL_ZLO)
         counters[C_WALL] += 1
         if guarded:
             counters[C_GUARDED] += 1
@@ -513,6 +627,8 @@ def advance(w, prm, rng, s_end, max_events, watch_events, max_event_rate):
             a = -1
         elif s == pe[i, KICK_S]:
             b = _kick(pf, pe, pi, head, link, large_ids, counters, accum, prm, i, s, rng)
+        elif _exact(prm):
+            _pressed_kick(pf, pe, pi, link, counters, prm, i, s)
         else:
             _force_kick(pf, pe, pi, link, force, counters, accum, prm, i, s)
         if prm.prefetch >= 2 and a >= 0 and b >= 0:
@@ -566,6 +682,9 @@ def rebase(w, prm, s_e):
         for j in w.large_ids:
             w.accum[F_FORCE_IMPULSE_X] += prm.exact_force_x * t_e
             w.accum[F_FORCE_IMPULSE_Z] += prm.exact_force_z * t_e
+            if w.pi[j, PRESSED] != 0:  # completed to F t_e, then on its exact path again
+                _release(pf, pe, w.pi, w.link, prm, j, 0.0)
+                predict(pf, pe, w.pi, w.cal, w.head, w.link, w.large_ids, prm, j, 0.0)
 
 
 @kernel

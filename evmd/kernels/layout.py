@@ -27,7 +27,8 @@ import numpy as np
 
 # Version of this layout; stored in checkpoints, which only resume under the same layout.
 # 4: Params.exact_force_x/z (the exact constant force on the large particles).
-LAYOUT_VERSION = 4
+# 5: pi PRESSED / PRESSED_HIT and Params.pressed_interval (pressed contacts, exact force).
+LAYOUT_VERSION = 5
 
 # --- pf columns (float64, 64-byte rows): everything a neighbour test or a collision reads.
 # Kept to one cache line per disk so that the hot data of N = 20000 disks (1.3 MB) fits L2.
@@ -54,7 +55,7 @@ FORCE_S = 6
 MASS = 7       # [m_s] (only event handlers need it)
 NE = 8
 
-# --- pi columns (int32, 64-byte rows; 1-2 free)
+# --- pi columns (int32, 64-byte rows; 1-2, 14-15 free)
 PRV = 0        # cell-list back link (read only when a disk leaves a cell)
 CELL = 3       # cell index cx + ncx * cz
 PARTNER = 4    # collision partner, or a WALL_* code (< 0), or NO_PARTNER
@@ -65,6 +66,9 @@ IMAGE_X = 8    # periodic image counters: unwrapped = x + IMAGE_X * lx
 IMAGE_Z = 9
 LARGE = 10     # 1: too large for the cell grid (the intruder); kept out of the cell lists
 KICKABLE = 11  # 1: takes part in the stochastic kicks
+PRESSED = 12   # 1: a forced large particle in a pressed contact: the exact force arrives as
+               # impulses every Params.pressed_interval (FORCE_T the next), its path is straight
+PRESSED_HIT = 13  # 1: it collided since its last pressed-contact impulse
 NI = 16
 
 # --- link columns: World.link is an (N, 2) int32 view of pf[:, LINKS] (link_view)
@@ -150,6 +154,9 @@ Params = namedtuple(
         "exact_force_x",       # force_model = "exact": the constant force on every large
         "exact_force_z",       # particle [m_s R_s/time^2], integrated exactly between events
                                # (dynamics.forced_*); 0, 0: none or force kicks
+        "pressed_interval",    # exact force: Delta t of the impulses F Delta t in a pressed
+                               # contact (the pair would meet again within it) [time]; inf:
+                               # the force acts continuously there too (pressed_contacts = "bounce")
         "prefetch",            # cache prefetches (prefetch_level): 0 none, 1 event rows,
                                # the next event's rows and the calendar path, 2 also cell
                                # blocks; no effect on results
@@ -213,6 +220,8 @@ C_FORCE_KICKS = 5
 C_STALE = 6
 C_GUARDED = 7
 C_KICK_FALLBACK = 8
+C_PRESSED_CONTACTS = 9   # pressed contacts entered (exact force)
+C_PRESSED_KICKS = 10     # impulses F Delta t delivered in pressed contacts
 N_COUNTERS = 16
 COUNTER_NAMES = {
     C_EVENTS: "events",
@@ -224,6 +233,8 @@ COUNTER_NAMES = {
     C_STALE: "stale_events",
     C_GUARDED: "guarded_collisions",
     C_KICK_FALLBACK: "pair_kick_fallbacks",
+    C_PRESSED_CONTACTS: "pressed_contacts",
+    C_PRESSED_KICKS: "pressed_kicks",
 }
 
 F_VIRIAL = 0           # sum over pair collisions of sigma_ij |Delta p_ij| [m_s R_s^2/time]

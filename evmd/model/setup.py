@@ -68,6 +68,9 @@ class Derived:
     "measured" (Eq. 7 with the measured collision frequency, evmd.model.calibration)"""
     calibration: list = field(default_factory=list)
     """the calibration runs of amplitude = "measured" (p_dr, T and collision frequency each)"""
+    pressed_interval: float = math.inf
+    """force_model = "exact" with pressed_contacts = "impulses": Delta t of the impulses
+    F Delta t in a pressed contact [time] (inf: none)"""
 
     def to_dict(self):
         return asdict(self)
@@ -110,10 +113,13 @@ def derive(cfg: Config, state: State) -> Derived:
     if kind != "none" and p_dr == 0.0:
         kind = "none"
     it = cfg.intruder
-    if it.enabled and it.force != 0.0 and it.force_model == "kicks":
-        force_dt = 1e-4 / omega if it.kick_interval == "auto" else float(it.kick_interval)
-    else:
-        force_dt = math.inf
+    force_dt = pressed_dt = math.inf
+    if it.enabled and it.force != 0.0:
+        dt = 1e-4 / omega if it.kick_interval == "auto" else float(it.kick_interval)
+        if it.force_model == "kicks":
+            force_dt = dt
+        elif it.pressed_contacts == "impulses":
+            pressed_dt = dt
     # cell grid: cells at least as wide as the largest fluid contact distance
     fluid = state.species != INTRUDER
     r_fluid = float(state.radii[fluid].max()) if fluid.any() else float(state.radii.max())
@@ -130,7 +136,7 @@ def derive(cfg: Config, state: State) -> Derived:
     source = amplitude if isinstance(amplitude, str) else "given"
     return Derived(box.lx, box.lz, n, eta, omega, m_eff, kind, f_dr if kind != "none" else 0.0,
                    p_dr, force_dt, ncx, ncz, box.lx / ncx, box.lz / ncz, winx, winz, rate,
-                   source)
+                   source, pressed_interval=pressed_dt)
 
 
 # ----------------------------------------------------------------------------- cell grid
@@ -241,7 +247,9 @@ def engine_params(cfg: Config, der: Derived, box, n_large: int) -> Params:
         kick_mode=KICK_MODES[der.kick_kind], kick_amplitude=float(der.kick_amplitude),
         kick_mean_interval=float(kick_mean_interval(der)),
         kick_range=float(cfg.driving.kick_range), force_interval=float(der.force_interval),
-        exact_force_x=exact_fx, exact_force_z=0.0, prefetch=0)
+        exact_force_x=exact_fx, exact_force_z=0.0,
+        pressed_interval=float(der.pressed_interval) if exact_fx != 0.0 else math.inf,
+        prefetch=0)
 
 
 def with_prefetch(params, world: World, started: bool = False):
