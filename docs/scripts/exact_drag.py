@@ -73,7 +73,7 @@ def main():
         d = member_dir(camp.dir, m.id)
         if (d / "summary.json").exists():
             by_point[(m.point["system.packing_fraction"], m.point["intruder.force"])].append(
-                (m.index, d))
+                (m.member, d))
     print(f"{'eta':>5} {'F':>9} {'stopped':>7} {'pressed':>8} {'v exact':>16} {'v kicks':>16} "
           f"{'paired diff':>16}")
     for (eta, force), mem in sorted(by_point.items()):

@@ -194,6 +194,23 @@ def _store_collision_s(pe, pi, link, i, sc, bestj):
 
 
 @kernel(inline=True)
+def _outside_window(pi, prm, i, j):
+    """True if disk i's cell lies outside the window of cells large particle j scans
+    (cells.block_of: j's cell +- winx, winz; minimum image along periodic axes)."""
+    ci = pi[i, CELL]
+    cj = pi[j, CELL]
+    dx = abs(ci % prm.ncx - cj % prm.ncx)
+    if prm.periodic_x:
+        dx = min(dx, prm.ncx - dx)
+    if dx > prm.winx:
+        return True
+    dz = abs(ci // prm.ncx - cj // prm.ncx)
+    if prm.periodic_z:
+        dz = min(dz, prm.ncz - dz)
+    return dz > prm.winz
+
+
+@kernel(inline=True)
 def _scan_large_exact(pf, pe, pi, large_ids, prm, i, s, xi, zi, uxi, uzi, axi, azi, ri, cap_s):
     """Earliest contact (absolute s, partner) of particle i, at (xi, zi) with scaled velocity
     (uxi, uzi) and acceleration (axi, azi) at s, with the (forced) large particles.
@@ -201,13 +218,20 @@ def _scan_large_exact(pf, pe, pi, large_ids, prm, i, s, xi, zi, uxi, uzi, axi, a
     Searched up to cap_s, an event of i that re-predicts its large-particle contacts, and up to
     the partner's own next event: every event of a forced particle predicts it anew against
     the disks of its window and all large particles, so a contact beyond it is found then
-    (a disk outside that window cannot touch it before one of them crosses a cell)."""
+    (a disk outside that window cannot touch it before one of them crosses a cell).
+
+    A fluid disk outside j's window is therefore skipped: cap_s is at most its own next
+    crossing and j's next event at most j's, so the search would return none (bitwise the
+    same run, without the bent-path test that most disk predictions would otherwise pay)."""
     g = prm.gamma
     f = 1.0 - g * s
     best = INF
     bestj = NO_PARTNER
+    disk = pi[i, LARGE] == 0
     for j in large_ids:
         if j == i:
+            continue
+        if disk and _outside_window(pi, prm, i, j):
             continue
         cap = min(cap_s, best, _earliest(pe, j))
         if cap <= s:

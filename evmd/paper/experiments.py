@@ -153,10 +153,9 @@ def _drag_base(n: int, restitution: float, temperature: float, equilibration: fl
 
 
 DRAG_ASSUMPTIONS = (
-    "the force is applied as the paper's kicks F Delta t (intruder.force_model = 'kicks'): "
-    "under evmd's exact constant force a pressed intruder-disk contact can chatter (a "
-    "bouncing ball under a constant force, cut off only by the TC guard); at the medium "
-    "scale 2 of the first 120 members (eta 0.3, F = 31.6, eps 0.7) stopped at the watchdog",
+    "the force is applied as the paper's kicks F Delta t (intruder.force_model = 'kicks'), "
+    "the paper's scheme; evmd's exact constant force (pressed contacts as impulses) gives "
+    "the same v(F) over Fig. 3's medium grid with a third of the events (docs/driving.md)",
     "aspect ratio 1:2 means Lx/Lz = 0.5 (x along the force, periodic; walls at z = 0, Lz)",
     "hard walls in z reflect elastically",
     "the intruder starts at the centre of the box",
