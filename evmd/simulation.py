@@ -360,7 +360,7 @@ class Simulation:
                                world, started=True)
         loop = EventLoop(world, params, rng, float(ckpt["time"]), box,
                          cfg.run.watchdog_factor * derived.expected_event_rate,
-                         watchdog_hint(cfg))
+                         watchdog_hint(cfg), rate_temperature=cfg.driving.temperature)
         loop.wall_seconds = float(ckpt["wall_seconds"])
         sim = cls.__new__(cls)
         sim._assemble(cfg, int(ckpt["seed"]), tuple(int(k) for k in ckpt.get("spawn_key", ())),

@@ -37,6 +37,28 @@ def test_watchdog_stops_with_a_clear_error():
         sim.run(duration=2000.0)  # ~600 events per unit time: trips after two 1e5-event windows
 
 
+def test_watchdog_limit_follows_a_heated_fluid():
+    """Event rates grow as sqrt(T): a fluid far hotter than the temperature the estimate was
+    made at (a strong force heats it; here an elastic gas started at T = 100 against
+    driving.temperature = 1) is not a collapse. Its rate is ~10 x the estimate, above
+    run.watchdog_factor = 3 (a fixed limit would stop it), and it runs through; the same
+    factor still stops the collapse of a cold gas whose estimate is absurdly small."""
+    cfg = {"system": {"n": 500, "packing_fraction": 0.3}, "driving": {"kind": "none"},
+           "run": {"watchdog_factor": 3.0}}
+    sim = Simulation(cfg)
+    hot = sim.state
+    hot.velocities *= 10.0 / np.sqrt(hot.temperature())
+    sim = Simulation(cfg, state=hot)
+    sim.run(duration=60.0)  # 3.3e5 events: the watchdog judges windows of 1e5
+    rate = sim.counters["events"] / 60.0
+    assert rate > 3.0 * sim.derived.expected_event_rate  # over the fixed limit
+    assert abs(sim.state.temperature() - 100.0) < 1e-6 * 100.0  # elastic: still hot
+    cold = Simulation(cfg)
+    cold.derived.expected_event_rate = 1e-3
+    with pytest.raises(SimulationError, match="watchdog"):
+        cold.run(duration=2000.0)
+
+
 def test_watchdog_kernel_status():
     sim = Simulation({"system": {"n": 500, "packing_fraction": 0.3}, "driving": {"kind": "none"}})
     status, _, n_done = engine.advance(sim.w, sim.prm, sim.rng, 1e9, 1 << 40, 1000, 1.0)

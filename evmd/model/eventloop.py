@@ -34,11 +34,16 @@ class EventLoop:
     [time] and the Box.
 
     max_event_rate [1/time]: the watchdog stops a run whose events per unit time exceed it
-    (inelastic collapse); ``watchdog_hint``: what follows "near t = ..." in that error.
+    (inelastic collapse); ``watchdog_hint``: what follows "near t = ..." in that error;
+    ``rate_temperature`` [m_s R_s^2/time^2]: the temperature max_event_rate was estimated at
+    (None: a fixed limit). Event rates grow as sqrt(T), so while the particles are hotter
+    than that (a strong force heats the fluid) the limit is max_event_rate sqrt(T/T_ref),
+    T the kinetic temperature when the kernel is called: a heated fluid is not a collapse.
     """
 
     def __init__(self, world: World, params: Params, rng: np.random.Generator, time: float,
-                 box: Box, max_event_rate: float, watchdog_hint: str = ""):
+                 box: Box, max_event_rate: float, watchdog_hint: str = "",
+                 rate_temperature: float | None = None):
         self.world = world
         self.box = box
         self.params = params
@@ -46,6 +51,7 @@ class EventLoop:
         self.time = float(time)
         self.max_event_rate = float(max_event_rate)
         self.watchdog_hint = watchdog_hint
+        self.rate_temperature = rate_temperature
         self.wall_seconds = 0.0
         self.epoch_end = self.time
         self._compiled = False
@@ -100,15 +106,17 @@ class EventLoop:
         gamma = self.params.gamma
         max_epoch = 1.0 / gamma if gamma > 0 else math.inf
         watch = max(100_000, 20 * self.n)
+        s_now = 0.0
         while self.time < t_stop:
             t_end = min(t_stop, self.time + max_epoch)
             self.epoch_end = t_end
             s_end = float(s_of_t(t_end - self.time, gamma))
+            s_now = 0.0
             while True:
+                limit, temp = self._event_limit(s_now)
                 t0 = _time.perf_counter()
                 status, s_now, n_done = engine.advance(
-                    self.world, self.params, self.rng, s_end, events_per_call, watch,
-                    self.max_event_rate)
+                    self.world, self.params, self.rng, s_end, events_per_call, watch, limit)
                 self.wall_seconds += _time.perf_counter() - t0
                 if interrupt is not None:
                     interrupt.check()
@@ -117,8 +125,12 @@ class EventLoop:
                 if status == ST_DONE:
                     break
                 if status == ST_WATCHDOG:
+                    hot = (f" (the limit at the particles' temperature T = {temp:.3g}, "
+                           f"{limit / self.max_event_rate:.3g} x that at "
+                           f"T = {self.rate_temperature:g})" if limit > self.max_event_rate
+                           else "")
                     raise SimulationError(
-                        f"watchdog: more than {self.max_event_rate:.3g} events per unit time "
+                        f"watchdog: more than {limit:.3g} events per unit time{hot} "
                         f"near t = {self.time + _t_of_s(s_now, gamma):.6g}{self.watchdog_hint}")
                 if status == ST_NAN:
                     raise SimulationError(f"non-finite event time near t = {self.time}")
@@ -127,6 +139,17 @@ class EventLoop:
             self.time = t_end
             if interrupt is not None and self.time < t_stop:  # a stop inside: synchronised
                 interrupt.check(at_stop=True)
+
+    def _event_limit(self, s_now: float) -> tuple[float, float]:
+        """(the watchdog's limit [1/time], the kinetic temperature) at rescaled time s_now of
+        the epoch: max_event_rate, raised by sqrt(T/rate_temperature) while T is above it."""
+        if self.rate_temperature is None or not self.rate_temperature > 0:
+            return self.max_event_rate, math.nan
+        w = self.world
+        f = 1.0 - self.params.gamma * s_now  # true velocity = scaled velocity x f
+        u2 = w.pf[:, L.UX] ** 2 + w.pf[:, L.UZ] ** 2
+        temp = 0.5 * f * f * float(np.dot(w.pe[:, L.MASS], u2)) / self.n
+        return self.max_event_rate * math.sqrt(max(1.0, temp / self.rate_temperature)), temp
 
     def state(self) -> State:
         """Copy of the current state (valid when synchronised)."""

@@ -353,7 +353,8 @@ def build_loop(cfg: Config, state: State, seq: np.random.SeedSequence,
     rng = np.random.Generator(np.random.PCG64(seq))
     world, params = build_engine(cfg, der, state, rng)
     loop = EventLoop(world, params, rng, state.time, state.box,
-                     cfg.run.watchdog_factor * der.expected_event_rate, watchdog_hint(cfg))
+                     cfg.run.watchdog_factor * der.expected_event_rate, watchdog_hint(cfg),
+                     rate_temperature=cfg.driving.temperature)
     loop.start()
     return loop, der
 

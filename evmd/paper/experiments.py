@@ -111,9 +111,9 @@ def _front_base(n: int, equilibration: float, duration: float) -> dict:
 
 
 FRONT_ASSUMPTIONS = (
-    "the force is applied as the paper's kicks (intruder.force_model = 'kicks'): at gamma = 0 "
-    "the exact constant force presses the intruder onto the compacted fluid and the contact "
-    "chatters (docs/paper.md)",
+    "the force is applied as the paper's kicks (intruder.force_model = 'kicks'), the paper's "
+    "scheme; the exact constant force gives the same front within a few per cent at the "
+    "medium scale (docs/paper.md, 'The front under the exact force')",
     "walls reflect elastically (wall_restitution = 1: 'fixed walls, which reflect the "
     "particles elastically')",
     "gamma = 0: pair kicks of neighbours with equal and opposite momenta (Sec. 2), partners "
