@@ -3,6 +3,8 @@
     python benchmarks/profile_engine.py                       # N = 20000, eta = 0.7, elastic
     python benchmarks/profile_engine.py --n 200000 --eta 0.7 --duration 1.5
     python benchmarks/profile_engine.py --function predict --top 25
+    python benchmarks/profile_engine.py --n 2000 --eta 0.8 --friction 1 --restitution 0.9 \
+        --force 1e5 --force-model exact --duration 0.5    # the pulled intruder
 
 Hardware counters are not available on this machine type, but the kernel's software clock is:
 `perf record -e cpu-clock` samples the instruction pointer. numba's JIT code has no symbols
@@ -37,6 +39,10 @@ def _child(args, out: Path):
 
     cfg = {"system": {"n": args.n, "packing_fraction": args.eta}, "run": {"seed": 1},
            "dynamics": {"restitution": args.restitution, "friction": args.friction}}
+    if args.force:  # the drag setting of bench_exact_force.py
+        cfg["system"].update(boundary="periodic-x", aspect_ratio=0.5)
+        cfg["intruder"] = {"enabled": True, "force": args.force,
+                           "force_model": args.force_model}
     sim = evmd.Simulation(cfg)
     sim.run(duration=args.duration)
     c = sim.counters
@@ -92,6 +98,9 @@ def main():
     ap.add_argument("--restitution", type=float, default=1.0)
     ap.add_argument("--friction", type=float, default=0.0)
     ap.add_argument("--duration", type=float, default=10.0, help="simulated time [time]")
+    ap.add_argument("--force", type=float, default=0.0, help="pull an intruder with this force "
+                    "(periodic-x, aspect ratio 1:2)")
+    ap.add_argument("--force-model", default="exact", choices=("exact", "kicks"))
     ap.add_argument("--function", default="predict", help="kernel to annotate")
     ap.add_argument("--top", type=int, default=15, help="instructions to show")
     ap.add_argument("--context", type=int, default=0,

@@ -9,6 +9,7 @@ timeouts for a loaded machine)."""
 
 from __future__ import annotations
 
+import csv
 import fcntl
 import json
 import os
@@ -285,6 +286,18 @@ def test_collect_equals_ensemble_means_of_member_summaries(tmp_path, client):
     assert json.loads((camp.dir / "results.json").read_text()) == rows
     header = (camp.dir / "results.csv").read_text().splitlines()[0].split(",")
     assert header[:2] == ["dynamics.restitution", "members"] and "temperature_mean_sem" in header
+    # members.csv: one row per member, its own summary values (the same numbers as above)
+    with open(camp.dir / "members.csv") as fh:
+        mrows = list(csv.DictReader(fh))
+    assert len(mrows) == 6 and list(mrows[0])[:3] == ["dynamics.restitution", "member", "id"]
+    by_id = {m.id: m for m in camp.members}
+    for r in mrows:
+        m = by_id[r["id"]]
+        assert (float(r["dynamics.restitution"]), int(r["member"])) == \
+            (m.point["dynamics.restitution"], m.member)
+        s = evmd.summarize(evmd.RunData(member_dir(camp.dir, m.id)))
+        assert float(r["temperature_mean"]) == s["temperature_mean"]
+        assert int(r["events"]) == s["events"]
     # more members (and a new grid value): the finished members keep their ids and files
     stats = {m.id: os.stat(member_dir(camp.dir, m.id) / "run.h5") for m in camp.members}
     more = Campaign(camp.dir, TINY, grid={"dynamics.restitution": [0.8, 0.95, 1.0]},

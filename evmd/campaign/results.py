@@ -6,6 +6,11 @@ A record: the grid keys as given ({"dynamics.restitution": 0.8}), ``members`` (m
 at this point) and, for every numeric summary key K, ``K_mean`` (mean over the members) and
 ``K_sem`` (its standard error, std(ddof=1)/sqrt(n); None with fewer than two values). A key
 no member has a number for (None: not applicable) gives None.
+
+members.csv beside them has one row per finished member (the grid keys, ``member`` (its
+index: the same index is the same start state and seed at every grid point), ``id``, and
+every numeric summary key), for analyses across grid points member by member (paired
+differences, fits with the members' own scatter).
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ from evmd.campaign.core import CampaignError
 
 RESULTS_JSON = "results.json"
 RESULTS_CSV = "results.csv"
+MEMBERS_CSV = "members.csv"
 
 
 def _number(v) -> bool:
@@ -80,6 +86,28 @@ def table(campaign, summaries=None) -> list[dict]:
     return rows
 
 
+def member_rows(campaign, summaries=None) -> list[dict]:
+    """One record per finished member: its grid point's keys, ``member``, ``id`` and every
+    numeric summary key (None where it does not apply), in grid order, member index fastest."""
+    summaries = member_summaries(campaign) if summaries is None else summaries
+    keys = summary_keys([s for _, s in summaries])
+    rows = []
+    for m, s in summaries:
+        row = dict(m.point)
+        row["member"] = m.member
+        row["id"] = m.id
+        for k in keys:
+            row[k] = s[k] if _number(s.get(k)) else None
+        rows.append(row)
+    return rows
+
+
+def _write_atomic(path: Path, text: str):
+    tmp = path.parent / f".{path.name}.{os.getpid()}.tmp"
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
 def _csv_text(rows) -> str:
     cols = []
     for r in rows:
@@ -94,16 +122,17 @@ def _csv_text(rows) -> str:
 
 
 def collect(campaign, out=None, write: bool = True) -> list[dict]:
-    """The records of ``campaign`` (a Campaign); with ``write``, also results.json and
-    results.csv in ``out`` (default: the campaign directory), each written atomically."""
-    rows = table(campaign)
+    """The records of ``campaign`` (a Campaign); with ``write``, also results.json,
+    results.csv and members.csv (module doc) in ``out`` (default: the campaign directory),
+    each written atomically."""
+    summaries = member_summaries(campaign)
+    rows = table(campaign, summaries)
     if write:
         d = Path(out) if out is not None else campaign.dir
         d.mkdir(parents=True, exist_ok=True)
         core.write_json_atomic(d / RESULTS_JSON, rows)
-        tmp = d / f".{RESULTS_CSV}.{os.getpid()}.tmp"
-        tmp.write_text(_csv_text(rows))
-        os.replace(tmp, d / RESULTS_CSV)
+        _write_atomic(d / RESULTS_CSV, _csv_text(rows))
+        _write_atomic(d / MEMBERS_CSV, _csv_text(member_rows(campaign, summaries)))
         campaign.write_index()
     return rows
 
