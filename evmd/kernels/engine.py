@@ -223,8 +223,6 @@ def _scan_large_exact(pf, pe, pi, large_ids, prm, i, s, xi, zi, uxi, uzi, axi, a
     A fluid disk outside j's window is therefore skipped: cap_s is at most its own next
     crossing and j's next event at most j's, so the search would return none (bitwise the
     same run, without the bent-path test that most disk predictions would otherwise pay)."""
-    g = prm.gamma
-    f = 1.0 - g * s
     best = INF
     bestj = NO_PARTNER
     disk = pi[i, LARGE] == 0
@@ -236,18 +234,28 @@ def _scan_large_exact(pf, pe, pi, large_ids, prm, i, s, xi, zi, uxi, uzi, axi, a
         cap = min(cap_s, best, _earliest(pe, j))
         if cap <= s:
             continue
-        ajx, ajz = _accel(pf, pi, prm, j)
-        xj, zj, uxj, uzj = forced_position_at(pf, j, s, ajx, ajz, g)
-        dx = minimum_image(xi - xj, prm.lx, prm.periodic_x)
-        dz = minimum_image(zi - zj, prm.lz, prm.periodic_z)
-        tau = forced_pair_tau(dx, dz, (uxi - uxj) * f, (uzi - uzj) * f, axi - ajx, azi - ajz,
-                              ri + pf[j, RADIUS], g, (cap - s) / f)
-        if tau < INF:
-            sc = s + tau_to_ds(tau, s, g)
-            if sc < best:
-                best = sc
-                bestj = j
+        sc = _large_contact_s(pf, pi, prm, j, s, xi, zi, uxi, uzi, axi, azi, ri, cap)
+        if sc < best:
+            best = sc
+            bestj = j
     return best, bestj
+
+
+@kernel
+def _large_contact_s(pf, pi, prm, j, s, xi, zi, uxi, uzi, axi, azi, ri, cap):
+    """First contact (absolute s, inf: none before cap) of a particle at (xi, zi), scaled
+    velocity (uxi, uzi), acceleration (axi, azi) and radius ri at s with large particle j
+    along its path. Out of line: the disk's prediction that inlines _scan_large_exact reaches
+    it only inside j's window."""
+    g = prm.gamma
+    f = 1.0 - g * s
+    ajx, ajz = _accel(pf, pi, prm, j)
+    xj, zj, uxj, uzj = forced_position_at(pf, j, s, ajx, ajz, g)
+    dx = minimum_image(xi - xj, prm.lx, prm.periodic_x)
+    dz = minimum_image(zi - zj, prm.lz, prm.periodic_z)
+    tau = forced_pair_tau(dx, dz, (uxi - uxj) * f, (uzi - uzj) * f, axi - ajx, azi - ajz,
+                          ri + pf[j, RADIUS], g, (cap - s) / f)
+    return s + tau_to_ds(tau, s, g) if tau < INF else INF
 
 
 @kernel
@@ -327,7 +335,7 @@ def _predict_forced(pf, pe, pi, cal, head, link, large_ids, prm, i, s):
     _set_key(pe, cal, i)
 
 
-@kernel
+@kernel(inline=True)
 def _predict_exact(pf, pe, pi, cal, head, link, large_ids, prm, i, s):
     """predict() when large particles fly under the exact force: a fluid disk scans its cell
     block as usual and tests the large particles along their exact paths, up to its next event
@@ -368,7 +376,7 @@ def _predict_exact(pf, pe, pi, cal, head, link, large_ids, prm, i, s):
     _set_key(pe, cal, i)
 
 
-@kernel
+@kernel(inline=True)
 def _crossing_exact(pf, pe, pi, cal, head, link, large_ids, counters, prm, i, s):
     """Cell crossing (or, direction -1, a re-prediction) under the exact force. A forced
     particle predicts all its events anew; a fluid disk scans the new strip and the large
