@@ -116,6 +116,28 @@ def test_front_figures_quick(tmp_path):
     assert (tmp_path / "quick" / "fig2" / "fig2.png").exists() and r2["data"]
 
 
+def test_the_exact_force_model_runs_every_run_of_a_figure_in_its_own_tree(tmp_path):
+    """`evmd paper fig4 --force-model exact`: fig4's sources (fig3, fig5) and its inset run
+    under the exact force, all in DIR/quick-exact (the kicks' tree untouched), result.json
+    says so and lists it among the assumptions; a bad --force-model is one line, exit 2."""
+    r = CliRunner().invoke(app, ["paper", "fig4", "--out", str(tmp_path), "--force-model",
+                                 "exact", "--quiet"])
+    assert r.exit_code == 0, r.output
+    assert not (tmp_path / "quick").exists()
+    res = json.loads((tmp_path / "quick-exact" / "fig4" / "result.json").read_text())
+    assert res["force_model"] == "exact" and "force_model = 'exact'" in \
+        res["experiment"]["assumptions"][-1]
+    members = list(tmp_path.glob("quick-exact/*/*/members/*/member.json"))
+    inset = list(tmp_path.glob("quick-exact/fig4/inset/members/*/member.json"))
+    assert len(members) >= res["cost"]["runs"] and len(inset) == 1  # fig4 uses F <= 100
+    for mj in members:
+        assert json.loads(mj.read_text())["config"]["intruder"]["force_model"] == "exact"
+    r = CliRunner().invoke(app, ["paper", "fig3", "--out", str(tmp_path / "o"),
+                                 "--force-model", "smooth"])
+    assert r.exit_code == 2 and "kicks | exact" in r.output and "Traceback" not in r.output
+    assert not (tmp_path / "o").exists()
+
+
 def test_an_analysis_that_fails_is_one_line_and_keeps_the_runs(tmp_path, monkeypatch):
     """A figure whose runs finished but cannot be analysed (e.g. a front that reaches the
     wall before it can be fitted) ends with one line naming the figure, the reason and where

@@ -42,7 +42,7 @@ from __future__ import annotations
 
 import copy
 import itertools
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -333,13 +333,38 @@ def _drag(figure: str, scale: str) -> Experiment:
             "the T = 1 points at eps = 0.9 are fig5's"))
 
 
-def experiment(figure: str, scale: str = "quick") -> Experiment:
-    """The Experiment of ``figure`` (fig1..fig6) at ``scale`` (quick | medium | paper)."""
+FORCE_MODELS = ("kicks", "exact")
+"""how the pulling force acts in an experiment: the paper's kicks (the default) or evmd's
+exact constant force (intruder.force_model; docs/driving.md)"""
+
+
+def experiment(figure: str, scale: str = "quick", force_model: str = "kicks") -> Experiment:
+    """The Experiment of ``figure`` (fig1..fig6) at ``scale`` (quick | medium | paper), the
+    force as the paper's kicks or, ``force_model = "exact"``, as evmd's exact constant force
+    (every run of it and of the fig4 inset; the rest of the protocol unchanged)."""
     if figure not in FIGURES:
         raise ConfigError(f"figure {figure!r} unknown; allowed: {', '.join(FIGURES)}")
     if scale not in SCALES:
         raise ConfigError(f"scale {scale!r} unknown; allowed: {', '.join(SCALES)}")
-    return _front(figure, scale) if figure in ("fig1", "fig2") else _drag(figure, scale)
+    if force_model not in FORCE_MODELS:
+        raise ConfigError(f"force model {force_model!r} unknown; allowed: "
+                          f"{' | '.join(FORCE_MODELS)}")
+    exp = _front(figure, scale) if figure in ("fig1", "fig2") else _drag(figure, scale)
+    return exp if force_model == "kicks" else _exact_force(exp)
+
+
+def _exact_force(exp: Experiment) -> Experiment:
+    """``exp`` with intruder.force_model = "exact" in its runs (and the fig4 inset's)."""
+    base = copy.deepcopy(exp.base)
+    base["intruder"]["force_model"] = "exact"
+    extra = copy.deepcopy(exp.extra)
+    if "inset" in extra:
+        extra["inset"]["intruder"]["force_model"] = "exact"
+    note = ("force_model = 'exact' (evmd paper --force-model exact): the force integrated "
+            "exactly between events, pressed contacts as impulses F Delta t at the paper's "
+            "Delta t (docs/driving.md), in place of the paper's kicks stated above")
+    return replace(exp, base=base, extra=extra,
+                               assumptions=tuple(exp.assumptions) + (note,))
 
 
 EXPERIMENTS = {(f, s): experiment(f, s) for f in FIGURES for s in SCALES}

@@ -102,21 +102,22 @@ def _analyse(figure, exp, where, members, inset=None):
     return FIG.FIGURE_FUNCTIONS[figure](recs, where)
 
 
-def make(figure: str, scale: str, out, **run_kw) -> dict:
-    """Run, analyse and draw one figure (fig1..fig6) at ``scale`` into ``out``/scale/figure;
-    ``run_kw`` go to Campaign.run (client, workers, scheduler, scheduler_file, cluster,
-    progress, stream). Returns the result dict also written to result.json."""
-    exp = experiment(figure, scale)
+def make(figure: str, scale: str, out, force_model: str = "kicks", **run_kw) -> dict:
+    """Run, analyse and draw one figure (fig1..fig6) at ``scale`` into ``out``/scale/figure
+    (``out``/scale-exact/figure with ``force_model = "exact"``); ``run_kw`` go to
+    Campaign.run (client, workers, scheduler, scheduler_file, cluster, progress, stream).
+    Returns the result dict also written to result.json."""
+    exp = experiment(figure, scale, force_model)
     exp.check()
-    where = Path(out) / scale / figure
+    tree = Path(out) / (scale if force_model == "kicks" else f"{scale}-{force_model}")
+    where = tree / figure
     t0 = time.monotonic()
     shared = {}
     if "sources" in exp.extra:  # fig4: the linear-regime members of fig3 and fig5
         members = []
         for eps, src in exp.extra["sources"].items():
-            sx = experiment(src, scale)
-            _, ms = _campaign(Path(out) / scale / src / "campaign", sx.base, sx.grid,
-                              sx.members, run_kw)
+            sx = experiment(src, scale, force_model)
+            _, ms = _campaign(tree / src / "campaign", sx.base, sx.grid, sx.members, run_kw)
             used = [({**p, "dynamics.restitution": eps}, d) for p, d in ms
                     if p["intruder.force"] <= exp.extra["f_max"] * (1 + 1e-12)]
             shared[src] = len(used)
@@ -137,7 +138,8 @@ def make(figure: str, scale: str, out, **run_kw) -> dict:
         raise PaperRunError(f"{figure} ({scale}): the analysis of the finished runs failed: "
                             f"{exc}; the runs are kept in {where}") from None
     result = {
-        "figure": figure, "scale": scale, "description": exp.description,
+        "figure": figure, "scale": scale, "force_model": force_model,
+        "description": exp.description,
         "png": str(fo.png), "csv": [str(c) for c in fo.csv], "data": _jsonable(fo.data),
         "experiment": {"base": exp.base, "grid": exp.grid, "members": exp.members,
                        "analysis": exp.analysis, "assumptions": list(exp.assumptions)},
