@@ -263,6 +263,30 @@ def test_external_scheduler_and_worker(tmp_path):
                 p.kill()
 
 
+def test_members_made_under_another_resolved_config_are_named_not_lost(tmp_path, client,
+                                                                       capsys):
+    """Member ids hash the resolved config, so an evmd with a new config key gives every
+    member a new id. Opening a campaign whose member directories were made by such an evmd
+    (simulated: the key removed from their member.json, the directories under other ids)
+    warns once, naming the key, and keeps the directories; the members run anew."""
+    camp = Campaign(tmp_path / "c", TINY, members=2, root_seed=4)
+    assert camp.run(client=client, progress=False).ok
+    for m in camp.members:
+        d = member_dir(camp.dir, m.id)
+        rec = json.loads((d / "member.json").read_text())
+        del rec["config"]["intruder"]["pressed_contacts"]  # what an older evmd resolved
+        (d / "member.json").write_text(json.dumps(rec))
+        d.rename(d.with_name(m.id[::-1]))
+    capsys.readouterr()
+    again = Campaign.open(camp.dir)
+    err = capsys.readouterr().err
+    assert "holds 2 member directories that are not members of this campaign" in err
+    assert "intruder.pressed_contacts: absent there, 'impulses' here" in err
+    assert again.status()["done"] == 0
+    assert sorted(p.name for p in (camp.dir / "members").iterdir()) == \
+        sorted(m.id[::-1] for m in camp.members)
+
+
 def test_collect_equals_ensemble_means_of_member_summaries(tmp_path, client):
     """collect --json: one record per grid point with the grid key as given, members, and
     K_mean, K_sem equal to mean and std(ddof=1)/sqrt(n) of evmd.summarize over its members'

@@ -36,6 +36,24 @@ class Report:
         return not self.failures and self.counts.get("pending", 0) == 0
 
 
+def _config_differences(old: dict, new: dict) -> list[str]:
+    """"section.key: A there, B here" for every key whose resolved value differs between two
+    config dicts (absent: a key that evmd did not have)."""
+    def show(d, k):
+        return repr(d[k]) if k in d else "absent"
+    out = []
+    for sec in sorted(set(old) | set(new)):
+        o, n = old.get(sec, {}), new.get(sec, {})
+        if not (isinstance(o, dict) and isinstance(n, dict)):
+            continue
+        for k in sorted(set(o) | set(n)):
+            if k in ("seed", "initial", "member"):
+                continue  # not in the member id
+            if (k in o) != (k in n) or o.get(k) != n.get(k):
+                out.append(f"{sec}.{k}: {show(o, k)} there, {show(n, k)} here")
+    return out
+
+
 class Campaign:
     """A campaign in directory ``out``.
 
@@ -98,6 +116,36 @@ class Campaign:
                     self.spec = spec
         self.members = core.members_of(self.spec)
         self._by_id = {m.id: m for m in self.members}
+        if stored is not None:
+            self._note_foreign_members()
+
+    def _note_foreign_members(self) -> None:
+        """Warn of member directories that are not members of this campaign as this evmd
+        resolves it: a member id hashes the resolved config, so an evmd with a new config
+        key (or another default) gives every member a new id, and the members made before
+        are not reused. Says which keys resolve differently, from one of them."""
+        mdir = self.dir / core.MEMBERS_DIR
+        if not mdir.is_dir():
+            return
+        foreign = sorted(p for p in mdir.iterdir() if p.is_dir() and p.name not in self._by_id)
+        if not foreign:
+            return
+        what, made = "", "?"
+        try:
+            rec = core.read_json(foreign[0] / core.MEMBER_FILE)
+            made = rec.get("evmd_version", "?")
+            ours = next((m for m in self.members if m.point == rec.get("point")
+                         and m.member == rec.get("member")), None)
+            diff = _config_differences(rec.get("config", {}), ours.config) if ours else []
+            if diff:
+                what = (f"; their configs resolve differently here: {'; '.join(diff[:3])}"
+                        f"{'; ...' if len(diff) > 3 else ''}")
+        except (OSError, ValueError, AttributeError):
+            pass
+        n = len(foreign)
+        core.warn(f"{mdir} holds {n} member {'directory' if n == 1 else 'directories'} that "
+                  f"are not members of this campaign under this evmd (made by evmd {made})"
+                  f"{what}; they are kept, not reused: those members run anew")
 
     @classmethod
     def open(cls, out) -> "Campaign":
