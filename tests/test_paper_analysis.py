@@ -394,6 +394,38 @@ def test_member_mobility_is_the_mean_of_the_member_slopes(rng):
                  for vk in V]), rel=1e-12)
 
 
+def test_window_systematic_is_half_the_range_over_admissible_windows(rng):
+    """A shear-thinning v = mu F (1 + c F) whose curvature the noise hides over the first
+    windows: every window of smallest forces that passes the linearity test gives its own
+    member-slope mobility (computed here independently by weighted least squares per member);
+    the systematic is half their range (0 where one window is admissible); at least one case
+    has several admissible windows, so the range is exercised."""
+    f = np.array([1.0, 3.16, 10.0, 31.6, 100.0])
+    s = np.array([0.02, 0.03, 0.06, 0.15, 0.5])
+    K = 8
+    windows = []
+    for c in (0.0, 0.003, 0.01):
+        V = 0.1 * f * (1 + c * f) + rng.normal(0, 1, (K, 5)) * s * np.sqrt(K)
+        v = V.mean(0)
+        lin = R.linear_regime(f, v, s)
+        mus = []
+        for k in range(2, len(f) + 1):
+            if f[k - 1] <= lin.f_max * (1 + 1e-12) and (
+                    R.linear_mobility(f[:k], v[:k], s[:k]).linear or f[k - 1] == lin.f_max):
+                mus.append(np.mean([fits.weighted_least_squares(f[:k, None], vk[:k],
+                                                                s[:k]).coef[0] for vk in V]))
+        sys_w = R.window_systematic(f, v, s, V, lin.f_max)
+        assert sys_w == pytest.approx(0.5 * (max(mus) - min(mus)), rel=1e-12, abs=1e-15)
+        if len(mus) == 1:
+            assert sys_w == 0.0
+        windows.append(len(mus))
+    assert max(windows) >= 3, windows
+    # shuffled input (the function sorts by force, velocities with it)
+    perm = np.array([3, 0, 4, 1, 2])
+    assert R.window_systematic(f[perm], v[perm], s[perm], V[:, perm], lin.f_max) == \
+        pytest.approx(sys_w, rel=1e-12, abs=1e-15)
+
+
 def test_member_mobility_covers_under_common_random_numbers(rng):
     """Members that share their seed across forces: v_k(F) = (mu + d_k) F + noise, with a
     member offset d_k common to all forces (the correlation of a campaign's members). Over

@@ -34,11 +34,17 @@ def _result(figure):
 
 
 def _mobility(res):
-    """{eps: {eta: (mu, sem)}} from fig4's result.json data."""
+    """{eps: {eta: (mu, error)}} from fig4's result.json data: the error is the members' sem
+    and the force window's systematic in quadrature (docs/paper.md)."""
     out = {}
+    sys_w = res["data"].get("mobility_window_sys", {})
     for eps, pts in res["data"]["mobility"].items():
-        out[float(eps)] = {float(eta): (lin["mobility"]["mean"], lin["mobility"]["sem"])
-                           for eta, lin in pts}
+        out[float(eps)] = {}
+        for eta, lin in pts:
+            w = sys_w.get(eps, {}).get(str(eta))
+            err = math.hypot(lin["mobility"]["sem"], w) if w is not None else \
+                lin["mobility"]["sem"]
+            out[float(eps)][float(eta)] = (lin["mobility"]["mean"], err)
     return out
 
 

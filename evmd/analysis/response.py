@@ -182,6 +182,30 @@ def member_mobility(force, velocities, v_sem, f_max: float) -> Estimate:
     return ensemble_mean(mus)
 
 
+def window_systematic(force, v, v_sem, velocities, f_max: float, p_min: float = P_MIN,
+                      min_points: int = 2) -> float:
+    """Half the range of the member mobility (member_mobility) over the windows of smallest
+    forces, from ``min_points`` forces up to ``f_max``, whose proportional fit passes the
+    linearity test (linear_mobility: p >= p_min, no significant curvature), the window of
+    f_max itself included [time/m_s]: the part of the mobility that the choice of window
+    decides, which the members' sem does not carry (v/F is not constant inside a "linear"
+    regime). 0 when one window is admissible. ``force``, ``v``, ``v_sem``: the state
+    point's sorted forces, mean velocities and the error model's sems; ``velocities``
+    (K members, n forces)."""
+    f, y, s = _arrays(force, v, v_sem)
+    f0, v0, s0 = (np.asarray(x, dtype=float) for x in (force, v, v_sem))
+    ok = np.isfinite(f0) & np.isfinite(v0) & np.isfinite(s0) & (s0 > 0)
+    vel = np.atleast_2d(np.asarray(velocities, dtype=float))[:, ok][:, np.argsort(f0[ok])]
+    mus = [member_mobility(f, vel, s, f_max).mean]
+    for k in range(min_points, len(f) + 1):
+        if f[k - 1] >= f_max * (1 - 1e-12):
+            break
+        if linear_mobility(f[:k], y[:k], s[:k], p_min=p_min).linear:
+            mus.append(member_mobility(f, vel, s, f[k - 1]).mean)
+    mus = [m for m in mus if np.isfinite(m)]
+    return 0.5 * (max(mus) - min(mus)) if mus else float("nan")
+
+
 @dataclass
 class PowerLawFit:
     beta: Estimate

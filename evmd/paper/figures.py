@@ -281,6 +281,17 @@ def linear_fit(sp: StatePoint, f_max: float | None = None, lin=None):
     return lin, mem
 
 
+def window_sys(sp: StatePoint, lin, f_max: float | None = None) -> float:
+    """The mobility's window systematic of a state point (response.window_systematic over
+    the windows up to ``lin``'s, among the forces <= f_max) [time/m_s]; nan without two
+    members."""
+    if sp.members.shape[0] < 2:
+        return float("nan")
+    keep = np.ones(len(sp.f), bool) if f_max is None else sp.f <= f_max * (1 + 1e-12)
+    return RS.window_systematic(sp.f[keep], sp.v[keep], sp.sem_model[keep],
+                                sp.members[:, keep], lin.f_max)
+
+
 def _member_rows(keys: tuple, sp: StatePoint) -> list:
     """CSV rows (keys..., force, member, velocity, velocity_sem_model) of a state point."""
     return [keys + (fi, k, vi, si) for k, vk in enumerate(sp.members)
@@ -338,25 +349,31 @@ def fig4(records, out_dir, inset: dict | None = None, f_max: float | None = None
     out = _out(out_dir)
     fig = Figure(figsize=(7, 5))
     ax = fig.add_subplot()
-    rows, mob, rows_m = [], {}, []
+    rows, mob, rows_m, win = [], {}, [], {}
     markers = {0.9: "*", 0.7: "s"}
     for eps, grp_e in REC.group(records, REC.RESTITUTION).items():
         pts = []
+        win[eps] = {}
         for eta, grp in REC.group(grp_e, REC.ETA).items():
             sp = state_point(grp)
             try:
                 lin, mem = linear_fit(sp, f_max)
             except ValueError:
                 continue
+            sys_w = window_sys(sp, lin, f_max)
             pts.append((eta, lin))
-            rows.append((eps, eta, lin.mobility.mean, lin.mobility.sem, lin.f_max, lin.n,
-                         lin.p_value, lin.curvature_z, lin.linear,
+            win[eps][eta] = sys_w
+            rows.append((eps, eta, lin.mobility.mean, lin.mobility.sem, sys_w, lin.f_max,
+                         lin.n, lin.p_value, lin.curvature_z, lin.linear,
                          mem.n_blocks if mem is not None else 0))
             rows_m += _member_rows((eps, eta), sp)
         mob[eps] = pts
         if pts:
+            # error bars: the members' sem and the window's systematic, in quadrature
             _errorbar(ax, [p[0] for p in pts], [p[1].mobility.mean for p in pts],
-                      np.array([p[1].mobility.sem for p in pts]),
+                      np.array([math.hypot(p[1].mobility.sem, win[eps][p[0]])
+                                if math.isfinite(win[eps][p[0]]) else p[1].mobility.sem
+                                for p in pts]),
                       marker=markers.get(eps, "o"), ms=7, lw=0.8, label=f"eps = {eps}")
     ax.axhline(0.25, color="0.5", lw=0.6, ls="--", label="free: 1/(m_0 gamma)")
     ax.set(yscale="log", xlabel="packing fraction eta", ylabel="mobility mu [time/m_s]",
@@ -379,12 +396,13 @@ def fig4(records, out_dir, inset: dict | None = None, f_max: float | None = None
                                zip(t, inset["intruder_x"], inset["intruder_vx"])))
     png = _save(fig, out / f"{stem}.png")
     c = _write_csv(out / f"{stem}.csv", ("restitution", "packing_fraction", "mobility",
-                                         "mobility_sem", "f_max", "forces", "p_value",
-                                         "curvature_z", "linear", "members"), rows)
+                                         "mobility_sem", "mobility_window_sys", "f_max",
+                                         "forces", "p_value", "curvature_z", "linear",
+                                         "members"), rows)
     cm = _write_csv(out / f"{stem}_members.csv", ("restitution", "packing_fraction", "force",
                                                   "member", "velocity", "velocity_sem_model"),
                     rows_m)
-    return FigureOutput(png, [c, cm] + csvs, {"mobility": mob})
+    return FigureOutput(png, [c, cm] + csvs, {"mobility": mob, "mobility_window_sys": win})
 
 
 def _p_dr(rec) -> float:
