@@ -36,11 +36,10 @@ from .dynamics import (
 from .interactions import collide, wall_restitution_for
 from .layout import (
     C_COLLISIONS, C_CROSSINGS, C_EVENTS, C_FORCE_KICKS, C_GUARDED, C_KICK_FALLBACK, C_KICKS,
-    C_PRESSED_CONTACTS, C_PRESSED_KICKS, C_STALE, C_WALL, CELL, COLL_S, COUNT, CROSS_DIR, CROSS_S, F_FORCE_IMPULSE_X,
-    F_FORCE_IMPULSE_Z, F_KICK_ENERGY, F_VIRIAL, F_WALL_IMPULSE, FORCE_S, FORCE_T, INV_MASS,
-    KICK_S, KICK_T, LARGE, LAST_COLL, MASS, NO_PARTNER, NXT, PARTNER, PCOUNT, PRESSED,
-    PRESSED_HIT, RADIUS,
-    SCLOCK, SPECIES, ST_BUDGET, ST_DONE, ST_NAN, ST_WATCHDOG, UX, UZ, WALL_XHI, WALL_XLO,
+    C_PRESSED_CONTACTS, C_PRESSED_KICKS, C_STALE, C_WALL, CELL, COLL_S, COUNT, CROSS_DIR,
+    CROSS_S, F_FORCE_IMPULSE_X, F_FORCE_IMPULSE_Z, F_KICK_ENERGY, F_VIRIAL, F_WALL_IMPULSE,
+    FORCE_S, FORCE_T, INV_MASS, KICK_S, KICK_T, LARGE, LAST_COLL, MASS, NO_PARTNER, NXT,
+    PARTNER, PCOUNT, PRESSED, PRESSED_HIT, RADIUS, SCLOCK, SPECIES, ST_BUDGET, ST_DONE, ST_NAN, ST_WATCHDOG, UX, UZ, WALL_XHI, WALL_XLO,
     WALL_ZHI, WALL_ZLO, X, Z,
 )
 from ._jit import kernel, prefetch_row
@@ -324,8 +323,8 @@ def _predict_forced(pf, pe, pi, cal, head, link, large_ids, prm, i, s):
                     lam = flight_E(min(bt, cap), g)
                 j = link[j, NXT]
     sb = s + tau_to_ds(bt, s, g)
-    sl, jl = _scan_large_exact(pf, pe, pi, large_ids, prm, i, s, x, z, pf[i, UX], pf[i, UZ], ax, az,
-                               r, min(sb, s + tau_to_ds(cap, s, g)))
+    sl, jl = _scan_large_exact(pf, pe, pi, large_ids, prm, i, s, x, z, pf[i, UX], pf[i, UZ],
+                               ax, az, r, min(sb, s + tau_to_ds(cap, s, g)))
     if sl < sb:
         sb = sl
         bj = jl
@@ -367,8 +366,8 @@ def _predict_exact(pf, pe, pi, cal, head, link, large_ids, prm, i, s):
     sb = event_s(s, best, prm.gamma)
     if sb == INF:
         bestj = NO_PARTNER
-    sl, jl = _scan_large_exact(pf, pe, pi, large_ids, prm, i, s, x, z, pf[i, UX], pf[i, UZ], 0.0, 0.0,
-                               r, min(sb, pe[i, CROSS_S], pe[i, KICK_S]))
+    sl, jl = _scan_large_exact(pf, pe, pi, large_ids, prm, i, s, x, z, pf[i, UX], pf[i, UZ],
+                               0.0, 0.0, r, min(sb, pe[i, CROSS_S], pe[i, KICK_S]))
     if sl < sb:
         sb = sl
         bestj = jl
