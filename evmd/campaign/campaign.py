@@ -37,20 +37,16 @@ class Report:
 
 
 def _config_differences(old: dict, new: dict) -> list[str]:
-    """"section.key: A there, B here" for every key whose resolved value differs between two
-    config dicts (absent: a key that evmd did not have)."""
-    def show(d, k):
-        return repr(d[k]) if k in d else "absent"
+    """"section.key: A there, B here" for every key that enters the member id and resolves
+    differently in two config dicts (absent: a key the other evmd did not have)."""
+    a, b = core._flat(old), core._flat(new)
     out = []
-    for sec in sorted(set(old) | set(new)):
-        o, n = old.get(sec, {}), new.get(sec, {})
-        if not (isinstance(o, dict) and isinstance(n, dict)):
-            continue
-        for k in sorted(set(o) | set(n)):
-            if k in ("seed", "initial", "member"):
-                continue  # not in the member id
-            if (k in o) != (k in n) or o.get(k) != n.get(k):
-                out.append(f"{sec}.{k}: {show(o, k)} there, {show(n, k)} here")
+    for k in sorted(set(a) | set(b)):
+        if k in ("run.seed", "system.initial", "system.member"):
+            continue  # not in the member id
+        if k not in a or k not in b or not core._same(a[k], b[k]):
+            out.append(f"{k}: {repr(a[k]) if k in a else 'absent'} there, "
+                       f"{repr(b[k]) if k in b else 'absent'} here")
     return out
 
 

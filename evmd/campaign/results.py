@@ -18,13 +18,13 @@ from __future__ import annotations
 import csv
 import io
 import math
-import os
 from pathlib import Path
 
 from evmd.analysis.statistics import ensemble_mean
 from evmd.analysis.summary import KEYS
 from evmd.campaign import core
 from evmd.campaign.core import CampaignError
+from evmd.io.checkpoint import write_bytes_atomically
 
 RESULTS_JSON = "results.json"
 RESULTS_CSV = "results.csv"
@@ -102,12 +102,6 @@ def member_rows(campaign, summaries=None) -> list[dict]:
     return rows
 
 
-def _write_atomic(path: Path, text: str):
-    tmp = path.parent / f".{path.name}.{os.getpid()}.tmp"
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
 def _csv_text(rows) -> str:
     cols = []
     for r in rows:
@@ -131,8 +125,9 @@ def collect(campaign, out=None, write: bool = True) -> list[dict]:
         d = Path(out) if out is not None else campaign.dir
         d.mkdir(parents=True, exist_ok=True)
         core.write_json_atomic(d / RESULTS_JSON, rows)
-        _write_atomic(d / RESULTS_CSV, _csv_text(rows))
-        _write_atomic(d / MEMBERS_CSV, _csv_text(member_rows(campaign, summaries)))
+        write_bytes_atomically(d / RESULTS_CSV, _csv_text(rows).encode())
+        write_bytes_atomically(d / MEMBERS_CSV,
+                               _csv_text(member_rows(campaign, summaries)).encode())
         campaign.write_index()
     return rows
 

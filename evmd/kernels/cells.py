@@ -95,6 +95,24 @@ def block_of(pi, prm, i):
 
 
 @kernel(inline=True)
+def outside_window(pi, prm, i, j):
+    """True if disk i's cell lies outside the window of cells large particle j scans
+    (block_of: j's cell +- winx, winz; minimum image along periodic axes): until one of the
+    two crosses a cell they cannot touch."""
+    ci = pi[i, CELL]
+    cj = pi[j, CELL]
+    dx = abs(ci % prm.ncx - cj % prm.ncx)
+    if prm.periodic_x:
+        dx = min(dx, prm.ncx - dx)
+    if dx > prm.winx:
+        return True
+    dz = abs(ci // prm.ncx - cj // prm.ncx)
+    if prm.periodic_z:
+        dz = min(dz, prm.ncz - dz)
+    return dz > prm.winz
+
+
+@kernel(inline=True)
 def strip_of(pi, prm, i, d):
     """Cell ranges (as block_of) of the strip that became adjacent to disk i when it moved one
     cell in direction d (0:-x 1:+x 2:-z 3:+z); empty (lo > hi) if none."""

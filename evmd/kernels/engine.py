@@ -24,8 +24,8 @@ from . import calendar
 from .boundaries import minimum_image, reflect
 from .cells import build as build_cells
 from .cells import (
-    block_of, crossing_ds, move_to_neighbour, wrap, prefetch_block, prefetch_disk, prefetch_next_disk, scan_block,
-    scan_large, scan_neighbours, strip_of,
+    block_of, crossing_ds, move_to_neighbour, outside_window, wrap, prefetch_block, prefetch_disk,
+    prefetch_next_disk, scan_block, scan_large, scan_neighbours, strip_of,
 )
 from .driving import apply_impulse, choose_partner
 from .dynamics import (
@@ -169,7 +169,7 @@ def _accel(pf, pi, prm, j):
     0 in a pressed contact (the force then arrives in impulses, _pressed_kick)."""
     if pi[j, PRESSED] != 0:
         return 0.0, 0.0
-    return prm.exact_force_x * pf[j, INV_MASS], prm.exact_force_z * pf[j, INV_MASS]
+    return _force_accel(pf, pi, prm, j)
 
 
 @kernel(inline=True)
@@ -194,23 +194,6 @@ def _store_collision_s(pe, pi, link, i, sc, bestj):
 
 
 @kernel(inline=True)
-def _outside_window(pi, prm, i, j):
-    """True if disk i's cell lies outside the window of cells large particle j scans
-    (cells.block_of: j's cell +- winx, winz; minimum image along periodic axes)."""
-    ci = pi[i, CELL]
-    cj = pi[j, CELL]
-    dx = abs(ci % prm.ncx - cj % prm.ncx)
-    if prm.periodic_x:
-        dx = min(dx, prm.ncx - dx)
-    if dx > prm.winx:
-        return True
-    dz = abs(ci // prm.ncx - cj // prm.ncx)
-    if prm.periodic_z:
-        dz = min(dz, prm.ncz - dz)
-    return dz > prm.winz
-
-
-@kernel(inline=True)
 def _scan_large_exact(pf, pe, pi, large_ids, prm, i, s, xi, zi, uxi, uzi, axi, azi, ri, cap_s):
     """Earliest contact (absolute s, partner) of particle i, at (xi, zi) with scaled velocity
     (uxi, uzi) and acceleration (axi, azi) at s, with the (forced) large particles.
@@ -229,7 +212,7 @@ def _scan_large_exact(pf, pe, pi, large_ids, prm, i, s, xi, zi, uxi, uzi, axi, a
     for j in large_ids:
         if j == i:
             continue
-        if disk and _outside_window(pi, prm, i, j):
+        if disk and outside_window(pi, prm, i, j):
             continue
         cap = min(cap_s, best, _earliest(pe, j))
         if cap <= s:

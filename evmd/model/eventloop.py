@@ -106,12 +106,11 @@ class EventLoop:
         gamma = self.params.gamma
         max_epoch = 1.0 / gamma if gamma > 0 else math.inf
         watch = max(100_000, 20 * self.n)
-        s_now = 0.0
         while self.time < t_stop:
             t_end = min(t_stop, self.time + max_epoch)
             self.epoch_end = t_end
             s_end = float(s_of_t(t_end - self.time, gamma))
-            s_now = 0.0
+            s_now = 0.0  # an epoch starts synchronised
             while True:
                 limit, temp = self._event_limit(s_now)
                 t0 = _time.perf_counter()
