@@ -43,6 +43,10 @@ CASES = {
     # a dense start state: Lubachevsky-Stillinger compression and equilibration, elastic
     "dense": {"system": {"n": 200, "packing_fraction": 0.76},
               "run": {"duration": 2.0, "sample_interval": 0.1, "seed": 11}},
+    # a larger compression, long enough in each epoch that the last bits of the growth's stored
+    # event times show (the "dense" case above missed such a change; reference made at ba71039)
+    "dense_large": {"system": {"n": 1000, "packing_fraction": 0.8},
+                    "run": {"duration": 0.5, "sample_interval": 0.1, "seed": 13}},
 }
 
 

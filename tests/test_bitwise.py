@@ -4,8 +4,11 @@ The digests in tests/data/golden_digests.json were made by evmd at commit fe9c7b
 modules were grouped and the Simulation split; the command is in tests/golden_cases.py). They
 cover the run-directory path (`evmd run`: observables, final state, trajectory frames) and the
 in-memory Simulation path, for force kicks on a pulled intruder (periodic-x, friction), pair
-kicks (periodic, gamma = 0), walls (inelastic walls, friction) and a compressed dense start
-state (Lubachevsky-Stillinger growth loop and equilibration). Any change to the arithmetic of
+kicks (periodic, gamma = 0), walls (inelastic walls, friction) and two compressed dense start
+states (Lubachevsky-Stillinger growth loop and equilibration; "dense_large", N = 1000 at
+eta 0.8, was added with digests made at ba71039, when the one event loop of
+kernels/scheduler.py replaced the growth's fork of it: the small case had not seen a change
+in the last bit of the growth's stored event times that the large one catches). Any change to the arithmetic of
 the event loop, the start states, the seeding or the sampling changes a digest. The kernels
 use no fastmath, so the digests are those of IEEE double arithmetic on x86-64; a different
 libm (exp/log1p) could change them on another platform.

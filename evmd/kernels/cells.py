@@ -210,6 +210,17 @@ def scan_block(pf, pi, head, link, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, best, 
 
 
 @kernel(inline=True)
+def scan_strip(pf, pi, head, link, prm, i, s, d, best, bestj, pair_delay):
+    """scan_block over the strip that became adjacent to disk i when it moved one cell in
+    direction d (strip_of; nothing if the strip is empty)."""
+    xlo, xhi, xw, zlo, zhi, zw = strip_of(pi, prm, i, d)
+    if xlo <= xhi and zlo <= zhi:
+        best, bestj = scan_block(pf, pi, head, link, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, best,
+                                 bestj, pair_delay)
+    return best, bestj
+
+
+@kernel(inline=True)
 def scan_neighbours(pf, pi, head, link, large_ids, prm, i, s, best, bestj, pair_delay):
     """Earliest contact of disk i (streamed to s) with every disk that can reach it: the disks
     of its cell block (block_of) and the large particles, which are not in the cell lists.

@@ -1,6 +1,8 @@
-"""The event loop: prediction, dispatch and epoch rebasing, all inside numba.
+"""The engine's dynamics on the event loop of scheduler.py: prediction, the event handlers
+and epoch rebasing, all inside numba.
 
-Scheme (the standard fast design for hard-disk EDMD):
+Scheme (the standard fast design for hard-disk EDMD; the loop, the calendar, lazy
+invalidation and the strip scan after a crossing are scheduler.py's):
 * one scheduled event per particle, the earliest of: pair/wall collision, cell crossing,
   stochastic kick, force kick; a tournament tree orders them (calendar.py);
 * lazy invalidation: a pair event stores the partner's COUNT; if the partner's velocity
@@ -20,12 +22,10 @@ import math
 
 import numpy as np
 
-from . import calendar
+from . import calendar, scheduler
 from .boundaries import minimum_image, reflect
-from .cells import build as build_cells
 from .cells import (
-    block_of, crossing_ds, move_to_neighbour, outside_window, wrap, prefetch_block, prefetch_disk,
-    prefetch_next_disk, scan_block, scan_large, scan_neighbours, strip_of,
+    block_of, move_to_neighbour, outside_window, wrap, scan_block, scan_neighbours, scan_strip,
 )
 from .driving import apply_impulse, choose_partner
 from .dynamics import (
@@ -35,15 +35,13 @@ from .dynamics import (
 )
 from .interactions import collide, wall_restitution_for
 from .layout import (
-    C_COLLISIONS, C_CROSSINGS, C_EVENTS, C_FORCE_KICKS, C_GUARDED, C_KICK_FALLBACK, C_KICKS,
-    C_PRESSED_CONTACTS, C_PRESSED_KICKS, C_STALE, C_WALL, CELL, COLL_S, COUNT, CROSS_DIR,
-    CROSS_S, F_FORCE_IMPULSE_X, F_FORCE_IMPULSE_Z, F_KICK_ENERGY, F_VIRIAL, F_WALL_IMPULSE,
-    FORCE_S, FORCE_T, INV_MASS, KICK_S, KICK_T, LARGE, LAST_COLL, MASS, NO_PARTNER, NXT,
-    PARTNER, PCOUNT, PRESSED, PRESSED_HIT, RADIUS, SCLOCK, SPECIES, ST_BUDGET, ST_DONE,
-    ST_NAN, ST_WATCHDOG, UX, UZ, WALL_XHI, WALL_XLO,
-    WALL_ZHI, WALL_ZLO, X, Z,
+    C_COLLISIONS, C_CROSSINGS, C_FORCE_KICKS, C_GUARDED, C_KICK_FALLBACK, C_KICKS,
+    C_PRESSED_CONTACTS, C_PRESSED_KICKS, C_WALL, CELL, COLL_S, COUNT, CROSS_DIR, CROSS_S,
+    F_FORCE_IMPULSE_X, F_FORCE_IMPULSE_Z, F_KICK_ENERGY, F_VIRIAL, F_WALL_IMPULSE, FORCE_S,
+    FORCE_T, INV_MASS, KICK_S, KICK_T, LARGE, LAST_COLL, MASS, NO_PARTNER, NXT, PRESSED,
+    PRESSED_HIT, RADIUS, SCLOCK, SPECIES, UX, UZ, WALL_XHI, WALL_XLO, WALL_ZHI, WALL_ZLO, X, Z,
 )
-from ._jit import kernel, prefetch_row
+from ._jit import kernel
 
 INF = np.inf
 
@@ -62,37 +60,19 @@ def _pair_ds(pf, prm, j, s, xi, zi, uxi, uzi, ri, best):
 
 
 @kernel(inline=True)
-def _earliest(pe, i):
-    k = pe[i, COLL_S]
-    if pe[i, CROSS_S] < k:
-        k = pe[i, CROSS_S]
-    if pe[i, KICK_S] < k:
-        k = pe[i, KICK_S]
-    if pe[i, FORCE_S] < k:
-        k = pe[i, FORCE_S]
-    return k
-
-
-@kernel(inline=True)
-def _set_key(pe, cal, i):
-    calendar.update(cal, i, _earliest(pe, i))
+def _event_time(prm, s, ds):
+    """Event time (rescaled s) of an event ds (rescaled) after s: dynamics.event_s."""
+    return event_s(s, ds, prm.gamma)
 
 
 @kernel(inline=True)
 def _store_collision(pe, pi, link, prm, i, s, best, bestj):
-    sc = event_s(s, best, prm.gamma)
-    pe[i, COLL_S] = sc
-    if sc == INF:
-        bestj = NO_PARTNER
-    pi[i, PARTNER] = bestj
-    pi[i, PCOUNT] = link[bestj, COUNT] if bestj >= 0 else 0
+    scheduler.store_collision(pe, pi, link, i, event_s(s, best, prm.gamma), bestj)
 
 
 @kernel(inline=True)
 def _store_crossing(pf, pe, pi, prm, i, s):
-    ds, d = crossing_ds(pf[i, X], pf[i, Z], pf[i, UX], pf[i, UZ], pi[i, CELL], prm)
-    pe[i, CROSS_S] = event_s(s, ds, prm.gamma)
-    pi[i, CROSS_DIR] = d
+    scheduler.store_crossing(pf, pe, pi, prm, i, s, _event_time)
 
 
 @kernel
@@ -102,7 +82,7 @@ def predict(pf, pe, pi, cal, head, link, large_ids, prm, i, s):
         _predict_exact(pf, pe, pi, cal, head, link, large_ids, prm, i, s)
         return
     if prm.prefetch >= 1:
-        calendar.prefetch_path(cal, i, 6)  # climbed at the end, by _set_key
+        calendar.prefetch_path(cal, i, 6)  # climbed at the end, by scheduler.set_key
     best = INF
     bestj = NO_PARTNER
     x = pf[i, X]
@@ -121,26 +101,7 @@ def predict(pf, pe, pi, cal, head, link, large_ids, prm, i, s):
     best, bestj = scan_neighbours(pf, pi, head, link, large_ids, prm, i, s, best, bestj, _pair_ds)
     _store_collision(pe, pi, link, prm, i, s, best, bestj)
     _store_crossing(pf, pe, pi, prm, i, s)
-    _set_key(pe, cal, i)
-
-
-@kernel(inline=True)
-def _predict_after_crossing(pf, pe, pi, cal, head, link, large_ids, prm, i, s, d):
-    """After i moved one cell in direction d, scan only the strip that became adjacent, and
-    the large particles (cells.scan_large: i may have entered one's window, or, itself
-    large, come nearer to another through a periodic edge); the stored collision (valid or
-    stale) stays unless a new one comes earlier."""
-    xlo, xhi, xw, zlo, zhi, zw = strip_of(pi, prm, i, d)
-    best = INF
-    bestj = NO_PARTNER
-    if xlo <= xhi and zlo <= zhi:
-        best, bestj = scan_block(pf, pi, head, link, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, best,
-                                 bestj, _pair_ds)
-    best, bestj = scan_large(pf, large_ids, prm, i, s, best, bestj, _pair_ds)
-    if event_s(s, best, prm.gamma) < pe[i, COLL_S]:
-        _store_collision(pe, pi, link, prm, i, s, best, bestj)
-    _store_crossing(pf, pe, pi, prm, i, s)
-    _set_key(pe, cal, i)
+    scheduler.set_key(pe, cal, i)
 
 
 # ----------------------------------------------------------------------------- exact force
@@ -184,16 +145,6 @@ def _move(pf, pi, prm, i, s):
 
 
 @kernel(inline=True)
-def _store_collision_s(pe, pi, link, i, sc, bestj):
-    """Store a collision at absolute rescaled time sc (inf: none) with partner bestj."""
-    pe[i, COLL_S] = sc
-    if sc == INF:
-        bestj = NO_PARTNER
-    pi[i, PARTNER] = bestj
-    pi[i, PCOUNT] = link[bestj, COUNT] if bestj >= 0 else 0
-
-
-@kernel(inline=True)
 def _scan_large_exact(pf, pe, pi, large_ids, prm, i, s, xi, zi, uxi, uzi, axi, azi, ri, cap_s):
     """Earliest contact (absolute s, partner) of particle i, at (xi, zi) with scaled velocity
     (uxi, uzi) and acceleration (axi, azi) at s, with the (forced) large particles.
@@ -214,7 +165,7 @@ def _scan_large_exact(pf, pe, pi, large_ids, prm, i, s, xi, zi, uxi, uzi, axi, a
             continue
         if disk and outside_window(pi, prm, i, j):
             continue
-        cap = min(cap_s, best, _earliest(pe, j))
+        cap = min(cap_s, best, scheduler.earliest(pe, j))
         if cap <= s:
             continue
         sc = _large_contact_s(pf, pi, prm, j, s, xi, zi, uxi, uzi, axi, azi, ri, cap)
@@ -312,10 +263,10 @@ def _predict_forced(pf, pe, pi, cal, head, link, large_ids, prm, i, s):
     if sl < sb:
         sb = sl
         bj = jl
-    _store_collision_s(pe, pi, link, i, sb, bj)
+    scheduler.store_collision(pe, pi, link, i, sb, bj)
     pe[i, CROSS_S] = s + tau_to_ds(tc, s, g)
     pi[i, CROSS_DIR] = d
-    _set_key(pe, cal, i)
+    scheduler.set_key(pe, cal, i)
 
 
 @kernel(inline=True)
@@ -355,8 +306,8 @@ def _predict_exact(pf, pe, pi, cal, head, link, large_ids, prm, i, s):
     if sl < sb:
         sb = sl
         bestj = jl
-    _store_collision_s(pe, pi, link, i, sb, bestj)
-    _set_key(pe, cal, i)
+    scheduler.store_collision(pe, pi, link, i, sb, bestj)
+    scheduler.set_key(pe, cal, i)
 
 
 @kernel(inline=True)
@@ -375,12 +326,7 @@ def _crossing_exact(pf, pe, pi, cal, head, link, large_ids, counters, prm, i, s)
     stream(pf, i, s)
     move_to_neighbour(pf, pi, head, link, prm, i, d)
     counters[C_CROSSINGS] += 1
-    xlo, xhi, xw, zlo, zhi, zw = strip_of(pi, prm, i, d)
-    best = INF
-    bestj = NO_PARTNER
-    if xlo <= xhi and zlo <= zhi:
-        best, bestj = scan_block(pf, pi, head, link, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, best,
-                                 bestj, _pair_ds)
+    best, bestj = scan_strip(pf, pi, head, link, prm, i, s, d, INF, NO_PARTNER, _pair_ds)
     _store_crossing(pf, pe, pi, prm, i, s)
     sb = event_s(s, best, prm.gamma)
     sl, jl = _scan_large_exact(pf, pe, pi, large_ids, prm, i, s, pf[i, X], pf[i, Z], pf[i, UX],
@@ -390,8 +336,8 @@ def _crossing_exact(pf, pe, pi, cal, head, link, large_ids, counters, prm, i, s)
         sb = sl
         bestj = jl
     if sb < pe[i, COLL_S]:
-        _store_collision_s(pe, pi, link, i, sb, bestj)
-    _set_key(pe, cal, i)
+        scheduler.store_collision(pe, pi, link, i, sb, bestj)
+    scheduler.set_key(pe, cal, i)
 
 
 # ----------------------------------------------------------------------------- pressed contacts
@@ -545,7 +491,8 @@ def _crossing(pf, pe, pi, cal, head, link, large_ids, counters, prm, i, s):
     d = pi[i, CROSS_DIR]
     move_to_neighbour(pf, pi, head, link, prm, i, d)
     counters[C_CROSSINGS] += 1
-    _predict_after_crossing(pf, pe, pi, cal, head, link, large_ids, prm, i, s, d)
+    scheduler.predict_after_crossing(pf, pe, pi, cal, head, link, large_ids, prm, i, s, d,
+                                     _pair_ds, _event_time)
 
 
 @kernel
@@ -585,73 +532,79 @@ def _force_kick(pf, pe, pi, link, force, counters, accum, prm, i, s):
 
 
 # ----------------------------------------------------------------------------- the loop
+# The event loop is scheduler.advance; these adapt the handlers above to its Dynamics.
+@kernel(inline=True)
+def _predict_w(w, prm, i, s):
+    predict(w.pf, w.pe, w.pi, w.cal, w.head, w.link, w.large_ids, prm, i, s)
+
+
+@kernel(inline=True)
+def _move_w(w, prm, i, s):
+    _move(w.pf, w.pi, prm, i, s)
+
+
+@kernel(inline=True)
+def _pair_collision_w(w, prm, i, j, s):
+    _pair_collision(w.pf, w.pe, w.pi, w.link, w.counters, w.accum, w.pairs, prm, i, j, s)
+
+
+@kernel(inline=True)
+def _wall_collision_w(w, prm, i, code, s):
+    _wall_collision(w.pf, w.pe, w.pi, w.link, w.counters, w.accum, prm, i, code, s)
+
+
+@kernel(inline=True)
+def _crossing_w(w, prm, i, s):
+    _crossing(w.pf, w.pe, w.pi, w.cal, w.head, w.link, w.large_ids, w.counters, prm, i, s)
+
+
+@kernel(inline=True)
+def _system_event(w, prm, i, s, rng):
+    """A stochastic kick (returns the pair-kick partner or -1), else the force's kick: the
+    paper's force kick, or under the exact force a pressed contact's kick."""
+    if s == w.pe[i, KICK_S]:
+        return _kick(w.pf, w.pe, w.pi, w.head, w.link, w.large_ids, w.counters, w.accum, prm,
+                     i, s, rng)
+    if _exact(prm):
+        _pressed_kick(w.pf, w.pe, w.pi, w.link, w.counters, prm, i, s)
+    else:
+        _force_kick(w.pf, w.pe, w.pi, w.link, w.force, w.counters, w.accum, prm, i, s)
+    return -1
+
+
+@kernel(inline=True)
+def _real_time(prm, s):
+    return t_of_s(s, prm.gamma)
+
+
+@kernel(inline=True)
+def _clear(w, prm, i):
+    """No collision or crossing scheduled; the kick and force slots from their real times."""
+    pe = w.pe
+    pe[i, COLL_S] = INF
+    pe[i, CROSS_S] = INF
+    pe[i, KICK_S] = s_of_t(pe[i, KICK_T], prm.gamma)
+    pe[i, FORCE_S] = s_of_t(pe[i, FORCE_T], prm.gamma)
+
+
+@kernel(inline=True)
+def _dynamics():
+    """Free flight with friction in rescaled time s, kicks and the pulled intruder."""
+    return scheduler.Dynamics(_predict_w, _move_w, _pair_collision_w, _wall_collision_w,
+                              _crossing_w, _system_event, _real_time, scheduler.never_halt,
+                              _clear)
+
+
 @kernel
 def advance(w, prm, rng, s_end, max_events, watch_events, max_event_rate):
-    """Process events with rescaled time < s_end.
+    """Process events with rescaled time < s_end (scheduler.advance).
 
     Returns (status, s_reached, events_done). Stops early after ``max_events`` events
     (ST_BUDGET; call again) or when more than ``max_event_rate`` events per unit real time
     occur over a window of ``watch_events`` events (ST_WATCHDOG).
     """
-    pf, pe, pi, cal, head, link, large_ids, force, counters, accum, pairs = w
-    skip = calendar.hint_skip(cal)
-    n_done = 0
-    s_watch = -1.0
-    n_watch = 0
-    while True:
-        i, s = calendar.top(cal)
-        if prm.prefetch >= 1:
-            prefetch_disk(pf, pe, pi, i)
-            prefetch_next_disk(pf, pe, pi, cal, i, skip)
-        if not (s < s_end):
-            if math.isnan(s):
-                return ST_NAN, s, n_done
-            return ST_DONE, s_end, n_done
-        if n_done >= max_events:
-            return ST_BUDGET, s, n_done
-        n_done += 1
-        counters[C_EVENTS] += 1
-        n_watch += 1
-        if n_watch >= watch_events:
-            if s_watch >= 0.0:
-                dt = t_of_s(s, prm.gamma) - t_of_s(s_watch, prm.gamma)
-                if n_watch > max_event_rate * dt:
-                    return ST_WATCHDOG, s, n_done
-            n_watch = 0
-            s_watch = s
-        # every handler leaves at most two particles (a, b) that need a full prediction
-        a = i
-        b = -1
-        if s == pe[i, COLL_S]:
-            j = pi[i, PARTNER]
-            if j >= 0:
-                if prm.prefetch >= 1:
-                    prefetch_row(pf, j)
-                    prefetch_row(pe, j)
-                    prefetch_row(pi, j)
-                if link[j, COUNT] != pi[i, PCOUNT]:
-                    counters[C_STALE] += 1
-                    _move(pf, pi, prm, i, s)
-                else:
-                    _pair_collision(pf, pe, pi, link, counters, accum, pairs, prm, i, j, s)
-                    b = j
-            else:
-                _wall_collision(pf, pe, pi, link, counters, accum, prm, i, j, s)
-        elif s == pe[i, CROSS_S]:
-            _crossing(pf, pe, pi, cal, head, link, large_ids, counters, prm, i, s)
-            a = -1
-        elif s == pe[i, KICK_S]:
-            b = _kick(pf, pe, pi, head, link, large_ids, counters, accum, prm, i, s, rng)
-        elif _exact(prm):
-            _pressed_kick(pf, pe, pi, link, counters, prm, i, s)
-        else:
-            _force_kick(pf, pe, pi, link, force, counters, accum, prm, i, s)
-        if prm.prefetch >= 2 and a >= 0 and b >= 0:
-            prefetch_block(pf, pi, head, prm, b)  # scanned after a's prediction
-        for k in range(2):
-            q = a if k == 0 else b
-            if q >= 0:
-                predict(pf, pe, pi, cal, head, link, large_ids, prm, q, s)
+    return scheduler.advance(w, prm, _dynamics(), rng, s_end, max_events, watch_events,
+                             max_event_rate, 0.0)
 
 
 # ----------------------------------------------------------------------------- epochs
@@ -691,7 +644,7 @@ def rebase(w, prm, s_e):
         pe[i, KICK_S] = s_of_t(pe[i, KICK_T], prm.gamma)
         pe[i, FORCE_T] -= t_e
         pe[i, FORCE_S] = s_of_t(pe[i, FORCE_T], prm.gamma)
-        calendar.set_leaf(w.cal, i, _earliest(pe, i))
+        calendar.set_leaf(w.cal, i, scheduler.earliest(pe, i))
     calendar.build(w.cal, n)
     if _exact(prm):  # the impulse F t of the exact force over the epoch just ended
         for j in w.large_ids:
@@ -704,27 +657,6 @@ def rebase(w, prm, s_e):
 
 @kernel
 def start(w, prm):
-    """Build cells and predict every particle's events (KICK_T and FORCE_T already set);
-    all particles must be at clock 0 with true velocities.
-
-    The run depends on nothing the slots held before: collisions and crossings are cleared
-    to inf (none scheduled), and the large particles are predicted first, since under the
-    exact force a disk's test of its contact with one reads that particle's next event
-    (_scan_large_exact; docs/engine.md, "Horizons")."""
-    pf = w.pf
-    pe = w.pe
-    pi = w.pi
-    build_cells(pf, pi, w.head, w.link, prm)
-    n = pf.shape[0]
-    w.cal[0::2] = INF
-    calendar.build(w.cal, n)
-    for i in range(n):
-        pe[i, COLL_S] = INF
-        pe[i, CROSS_S] = INF
-        pe[i, KICK_S] = s_of_t(pe[i, KICK_T], prm.gamma)
-        pe[i, FORCE_S] = s_of_t(pe[i, FORCE_T], prm.gamma)
-    for j in w.large_ids:
-        predict(pf, pe, pi, w.cal, w.head, w.link, w.large_ids, prm, j, 0.0)
-    for i in range(n):
-        if pi[i, LARGE] == 0:
-            predict(pf, pe, pi, w.cal, w.head, w.link, w.large_ids, prm, i, 0.0)
+    """Build cells and predict every particle's events (scheduler.start; KICK_T and FORCE_T
+    already set); all particles must be at clock 0 with true velocities."""
+    scheduler.start(w, prm, _dynamics())

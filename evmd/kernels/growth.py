@@ -17,9 +17,9 @@ twice and the disks separate (Lubachevsky & Stillinger, J. Stat. Phys. 60, 561 (
 kinetic energy grows and the Python driver rescales velocities at intervals.
 
 Particles with INV_MASS = 0 are pinned (infinite mass, zero velocity): the intruder grows in
-place. The event loop reuses calendar.py (one event per particle), cells.py (lists sized for the
-final radii, so lambda <= 1 keeps them valid) and boundaries.py; it runs in real time t since
-the epoch start (clocks SCLOCK), with lazy invalidation by COUNT as in engine.py.
+place. The event loop is scheduler.py's, with the handlers below (``_dynamics``); cells.py's
+lists are sized for the final radii, so lambda <= 1 keeps them valid. Event time is the real
+time t since the epoch start: the clocks SCLOCK and the slots COLL_S / CROSS_S hold t.
 """
 
 import math
@@ -27,20 +27,16 @@ from collections import namedtuple
 
 import numpy as np
 
-from . import calendar
+from . import scheduler
 from .boundaries import minimum_image
-from .cells import build as build_cells
-from .cells import (
-    crossing_ds, move_to_neighbour, prefetch_disk, prefetch_next_disk, scan_block, scan_large,
-    scan_neighbours, strip_of,
-)
+from .cells import move_to_neighbour, scan_large, scan_neighbours, scan_strip
 from .dynamics import position_at, stream
 from .layout import (
-    C_COLLISIONS, C_CROSSINGS, C_EVENTS, C_STALE, C_WALL, CELL, COLL_S, COUNT, CROSS_DIR,
-    CROSS_S, INV_MASS, MASS, NO_PARTNER, PARTNER, PCOUNT, RADIUS, SCLOCK, ST_BUDGET,
-    ST_DONE, ST_NAN, UX, UZ, WALL_XHI, WALL_XLO, WALL_ZHI, WALL_ZLO, X, Z,
+    C_COLLISIONS, C_CROSSINGS, C_WALL, COLL_S, COUNT, CROSS_DIR, CROSS_S, INV_MASS, MASS,
+    NO_PARTNER, PARTNER, PCOUNT, RADIUS, SCLOCK, ST_HALT, UX, UZ, WALL_XHI, WALL_XLO,
+    WALL_ZHI, WALL_ZLO, X, Z,
 )
-from ._jit import kernel, prefetch_row
+from ._jit import kernel
 
 INF = np.inf
 
@@ -61,7 +57,8 @@ GrowthParams = namedtuple(
 G_KINETIC = 0   # running kinetic energy [m_s R_s^2/time^2] (set by the driver at each epoch)
 G_VIRIAL = 1    # sum over pair collisions of sigma_ij(t) |Delta p_ij| [m_s R_s^2/time]
 
-ST_HOT = 4      # kinetic energy exceeded the limit: rescale velocities and call again
+ST_HOT = ST_HALT  # kinetic energy exceeded the limit: rescale velocities and call again
+_NO_WATCH = 1 << 62  # no event-rate watchdog (the driver watches the pressure for jamming)
 
 # Extra separation speed per collision, relative to the growth speed: keeps a pair that meets
 # at g.n == sigma rate to round-off from colliding again at the same instant.
@@ -137,14 +134,16 @@ def _pair_dt(pf, gp, j, t, xi, zi, uxi, uzi, ri, best):
 
 
 @kernel(inline=True)
+def _event_time(gp, t, dt):
+    """Event time of an event dt after t (the growth's event time is the real time)."""
+    return t + dt
+
+
+@kernel(inline=True)
 def _store(pf, pe, pi, link, cal, gp, i, t, best, bestj):
-    pe[i, COLL_S] = t + best
-    pi[i, PARTNER] = bestj if best < INF else NO_PARTNER
-    pi[i, PCOUNT] = link[bestj, COUNT] if bestj >= 0 else 0
-    dt, d = crossing_ds(pf[i, X], pf[i, Z], pf[i, UX], pf[i, UZ], pi[i, CELL], gp)
-    pe[i, CROSS_S] = t + dt
-    pi[i, CROSS_DIR] = d
-    calendar.update(cal, i, min(pe[i, COLL_S], pe[i, CROSS_S]))
+    scheduler.store_collision(pe, pi, link, i, t + best, bestj)
+    scheduler.store_crossing(pf, pe, pi, gp, i, t, _event_time)
+    scheduler.set_key(pe, cal, i)
 
 
 @kernel
@@ -173,17 +172,16 @@ def predict(pf, pe, pi, cal, head, link, large_ids, gp, i, t):
 
 @kernel
 def _predict_after_crossing(pf, pe, pi, cal, head, link, large_ids, gp, i, t, d):
-    """Scan only the strip of cells that became adjacent, and the large particles
-    (cells.scan_large); keep the stored collision unless they hold an earlier one."""
-    xlo, xhi, xw, zlo, zhi, zw = strip_of(pi, gp, i, d)
+    """scheduler.predict_after_crossing in the delay form the growth has always used: the
+    strip and the large particles are compared with the stored collision as delays from t,
+    and a kept collision is stored again as t + (t_c - t). That re-rounds t_c in its last bit
+    whenever t_c > 2 t (Sterbenz), so the shared form, which keeps t_c as it is, gives other
+    compressed states (N = 1000, eta 0.8: 831460 events against 829972); kept so that
+    dense start states stay bit for bit those of earlier versions (tests/test_bitwise.py)."""
     best = pe[i, COLL_S] - t
     bestj = pi[i, PARTNER]
     pcount = pi[i, PCOUNT]
-    best2 = INF
-    bestj2 = NO_PARTNER
-    if xlo <= xhi and zlo <= zhi:
-        best2, bestj2 = scan_block(pf, pi, head, link, gp, i, t, xlo, xhi, xw, zlo, zhi, zw,
-                                   best2, bestj2, _pair_dt)
+    best2, bestj2 = scan_strip(pf, pi, head, link, gp, i, t, d, INF, NO_PARTNER, _pair_dt)
     best2, bestj2 = scan_large(pf, large_ids, gp, i, t, best2, bestj2, _pair_dt)
     if best2 < best:
         best = best2
@@ -192,10 +190,8 @@ def _predict_after_crossing(pf, pe, pi, cal, head, link, large_ids, gp, i, t, d)
     pe[i, COLL_S] = t + best
     pi[i, PARTNER] = bestj
     pi[i, PCOUNT] = pcount
-    dt, dd = crossing_ds(pf[i, X], pf[i, Z], pf[i, UX], pf[i, UZ], pi[i, CELL], gp)
-    pe[i, CROSS_S] = t + dt
-    pi[i, CROSS_DIR] = dd
-    calendar.update(cal, i, min(pe[i, COLL_S], pe[i, CROSS_S]))
+    scheduler.store_crossing(pf, pe, pi, gp, i, t, _event_time)
+    scheduler.set_key(pe, cal, i)
 
 
 # ----------------------------------------------------------------------------- collisions
@@ -259,63 +255,70 @@ def _wall_collision(pf, pe, pi, link, counters, accum, gp, i, code, t):
 
 
 # ----------------------------------------------------------------------------- the loop
+# The event loop is scheduler.advance; these adapt the handlers above to its Dynamics.
+@kernel(inline=True)
+def _predict_w(w, gp, i, t):
+    predict(w.pf, w.pe, w.pi, w.cal, w.head, w.link, w.large_ids, gp, i, t)
+
+
+@kernel(inline=True)
+def _move_w(w, gp, i, t):
+    stream(w.pf, i, t)
+
+
+@kernel(inline=True)
+def _pair_collision_w(w, gp, i, j, t):
+    _pair_collision(w.pf, w.pe, w.pi, w.link, w.counters, w.accum, gp, i, j, t)
+
+
+@kernel(inline=True)
+def _wall_collision_w(w, gp, i, code, t):
+    _wall_collision(w.pf, w.pe, w.pi, w.link, w.counters, w.accum, gp, i, code, t)
+
+
+@kernel(inline=True)
+def _crossing(w, gp, i, t):
+    stream(w.pf, i, t)
+    d = w.pi[i, CROSS_DIR]
+    move_to_neighbour(w.pf, w.pi, w.head, w.link, gp, i, d)
+    w.counters[C_CROSSINGS] += 1
+    _predict_after_crossing(w.pf, w.pe, w.pi, w.cal, w.head, w.link, w.large_ids, gp, i, t, d)
+
+
+@kernel(inline=True)
+def _real_time(gp, t):
+    return t
+
+
+@kernel(inline=True)
+def _hot(w, kinetic_max):
+    return w.accum[G_KINETIC] > kinetic_max
+
+
+@kernel(inline=True)
+def _clear(w, gp, i):
+    w.pe[i, COLL_S] = INF
+    w.pe[i, CROSS_S] = INF
+
+
+@kernel(inline=True)
+def _dynamics():
+    """Growing disks in real time t; a stop when the kinetic energy is too high (ST_HOT)."""
+    return scheduler.Dynamics(_predict_w, _move_w, _pair_collision_w, _wall_collision_w,
+                              _crossing, scheduler.no_system_event, _real_time, _hot, _clear)
+
+
 @kernel
 def advance(w, gp, t_end, max_events, kinetic_max):
-    """Process events with time < t_end [time since the epoch start].
+    """Process events with time < t_end [time since the epoch start] (scheduler.advance).
 
     Returns (status, t_reached, events_done): ST_DONE at t_end, ST_BUDGET after max_events,
     ST_HOT when the kinetic energy exceeds kinetic_max (rescale and start a new epoch),
     ST_NAN on a non-finite event time. Nothing at t_reached has been processed yet, so all
     particles may be streamed to it.
     """
-    pf, pe, pi, cal = w.pf, w.pe, w.pi, w.cal
-    head, link, large_ids = w.head, w.link, w.large_ids
-    counters = w.counters
-    accum = w.accum
-    skip = calendar.hint_skip(cal)
-    n_done = 0
-    while True:
-        i, t = calendar.top(cal)
-        if gp.prefetch >= 1:  # as in engine.advance
-            prefetch_disk(pf, pe, pi, i)
-            prefetch_next_disk(pf, pe, pi, cal, i, skip)
-        if not (t < t_end):
-            if math.isnan(t):
-                return ST_NAN, t, n_done
-            return ST_DONE, t_end, n_done
-        if n_done >= max_events:
-            return ST_BUDGET, t, n_done
-        if accum[G_KINETIC] > kinetic_max:
-            return ST_HOT, t, n_done
-        n_done += 1
-        counters[C_EVENTS] += 1
-        a = i
-        b = -1
-        if t == pe[i, COLL_S]:
-            j = pi[i, PARTNER]
-            if j >= 0:
-                if gp.prefetch >= 1:
-                    prefetch_row(pf, j)
-                    prefetch_row(pi, j)
-                if link[j, COUNT] != pi[i, PCOUNT]:
-                    counters[C_STALE] += 1
-                    stream(pf, i, t)
-                else:
-                    _pair_collision(pf, pe, pi, link, counters, accum, gp, i, j, t)
-                    b = j
-            else:
-                _wall_collision(pf, pe, pi, link, counters, accum, gp, i, j, t)
-        else:
-            stream(pf, i, t)
-            d = pi[i, CROSS_DIR]
-            move_to_neighbour(pf, pi, head, link, gp, i, d)
-            counters[C_CROSSINGS] += 1
-            _predict_after_crossing(pf, pe, pi, cal, head, link, large_ids, gp, i, t, d)
-            a = -1
-        if a >= 0:
-            predict(pf, pe, pi, cal, head, link, large_ids, gp, a, t)
-        if b >= 0:
-            predict(pf, pe, pi, cal, head, link, large_ids, gp, b, t)
+    return scheduler.advance(w, gp, _dynamics(), None, t_end, max_events, _NO_WATCH, INF,
+                             kinetic_max)
 
 
 @kernel
@@ -330,12 +333,6 @@ def synchronise(w, t):
 
 @kernel
 def start(w, gp):
-    """Build the cell lists and predict every particle's events (all clocks at 0)."""
-    pf = w.pf
-    pe = w.pe
-    build_cells(pf, w.pi, w.head, w.link, gp)
-    n = pf.shape[0]
-    w.cal[0::2] = INF
-    calendar.build(w.cal, n)
-    for i in range(n):
-        predict(pf, pe, w.pi, w.cal, w.head, w.link, w.large_ids, gp, i, 0.0)
+    """Build the cell lists and predict every particle's events (scheduler.start; all clocks
+    at 0)."""
+    scheduler.start(w, gp, _dynamics())

@@ -36,7 +36,8 @@ X = 0          # [R_s] position at the particle's clock
 Z = 1
 UX = 2         # [R_s/time] scaled velocity
 UZ = 3
-SCLOCK = 4     # rescaled time of the last update (delayed states)
+SCLOCK = 4     # event time of the last update (delayed states): the dynamics' own time,
+               # rescaled s in the engine, real t in the LS growth (kernels/scheduler.py)
 RADIUS = 5     # [R_s]
 LINKS = 6      # two int32: the cell-list link NXT and the collision counter COUNT, read
                # through the int32 view World.link (link_view), so a neighbour is one line
@@ -44,7 +45,7 @@ INV_MASS = 7   # [1/m_s]
 NF = 8
 
 # --- pe columns (float64, 64-byte rows): the particle's scheduled events, read only for the
-# particles taking part in an event.
+# particles taking part in an event. The *_S slots are in the dynamics' event time (SCLOCK).
 LAST_COLL = 0  # rescaled time of the last collision (-inf: none in reach of the TC guard)
 COLL_S = 1     # next pair or wall collision (rescaled time)
 CROSS_S = 2    # next cell-boundary crossing
@@ -251,3 +252,4 @@ ST_DONE = 0       # reached the requested end time
 ST_BUDGET = 1     # event budget of this call used up (call again)
 ST_WATCHDOG = 2   # events per unit time exploded (inelastic collapse or a bug)
 ST_NAN = 3        # a non-finite event time appeared
+ST_HALT = 4       # the dynamics' own stop condition held (growth: kinetic energy above its limit)
