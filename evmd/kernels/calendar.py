@@ -62,23 +62,27 @@ def set_leaf(cal, i, key):
 
 @kernel(inline=True)
 def update(cal, i, key):
-    """Set particle i's time and restore the tournament above it."""
+    """Set particle i's time and restore the tournament above it.
+
+    The climbing winner stays in registers: at each level it meets its sibling, read from the
+    tree (a load independent of the stores below), not the two children read back after the
+    store. Ties go to the left child as in ``build``; the branch is a select (k & 1 is random,
+    a branch on it mispredicts)."""
     k = cal.shape[0] // 4 + i
     cal[2 * k] = key
-    k >>= 1
-    while k >= 1:
-        a = 4 * k  # children 2k, 2k+1: (time, winner) at a..a+3
-        if cal[a] <= cal[a + 2]:
-            kk = cal[a]
-            ww = cal[a + 1]
-        else:
-            kk = cal[a + 2]
-            ww = cal[a + 3]
+    kk = key
+    ww = cal[2 * k + 1]
+    while k > 1:
+        st = cal[2 * (k ^ 1)]
+        sw = cal[2 * (k ^ 1) + 1]
+        take = (st < kk) | ((st == kk) & ((k & 1) == 1))  # a right child loses ties
+        kk = st if take else kk
+        ww = sw if take else ww
+        k >>= 1
         if cal[2 * k + 1] == ww and cal[2 * k] == kk:
             break
         cal[2 * k] = kk
         cal[2 * k + 1] = ww
-        k >>= 1
 
 
 @kernel(inline=True)
