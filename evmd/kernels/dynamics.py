@@ -21,14 +21,15 @@ in [0, 1/gamma) with full precision, and u stays within a factor e of v.
 
 The exact constant force on the large particles (the intruder, force_model = "exact") has its
 primitives here too (the forced_* section below): streaming, position extrapolation, wall and
-cell-crossing times, pair contact times; engine.py's exact-force branches only call them.
+cell-crossing times, pair contact times; forced.py's predictions only call them.
 """
 
 import math
 
 import numpy as np
 
-from .layout import SCLOCK, UX, UZ, X, Z
+from .boundaries import minimum_image
+from .layout import NO_PARTNER, RADIUS, SCLOCK, UX, UZ, WALL_XHI, WALL_XLO, WALL_ZHI, WALL_ZLO, X, Z
 from ._jit import kernel
 
 INF = np.inf
@@ -154,6 +155,25 @@ def pair_contact_ds_before(dx, dz, dux, duz, sigma, best):
 
 
 @kernel(inline=True)
+def pair_ds(pf, prm, j, s, xi, zi, uxi, uzi, ri, best):
+    """Contact delay (rescaled) of a disk at (xi, zi) with scaled velocity (uxi, uzi) and
+    radius ri at time s with disk j (extrapolated to s along its line); inf if it cannot be
+    < best (pair_contact_ds_before). The engine's ``pair_delay`` for cells.scan_block."""
+    dsj = s - pf[j, SCLOCK]
+    dx = minimum_image(xi - (pf[j, X] + pf[j, UX] * dsj), prm.lx, prm.periodic_x)
+    dz = minimum_image(zi - (pf[j, Z] + pf[j, UZ] * dsj), prm.lz, prm.periodic_z)
+    return pair_contact_ds_before(dx, dz, uxi - pf[j, UX], uzi - pf[j, UZ], ri + pf[j, RADIUS],
+                                  best)
+
+
+@kernel(inline=True)
+def event_time(prm, s, ds):
+    """Event time (rescaled s) of an event ds (rescaled) after s (event_s with prm.gamma):
+    the engine's ``event_time`` for the scheduler's slot writes."""
+    return event_s(s, ds, prm.gamma)
+
+
+@kernel(inline=True)
 def wall_contact_ds(x, u, radius, length):
     """Rescaled time until a disk at coordinate x with scaled velocity u touches the wall at
     0 (u < 0) or at ``length`` (u > 0); 0 if it is already past it and moving outward."""
@@ -166,6 +186,26 @@ def wall_contact_ds(x, u, radius, length):
     if ds < 0.0:
         return 0.0
     return ds
+
+
+@kernel(inline=True)
+def walls_ds(pf, prm, i):
+    """Delay (rescaled) of disk i's next wall contact on its line from its clock, and the
+    wall's code (WALL_*); (inf, NO_PARTNER) in a fully periodic box."""
+    best = INF
+    code = NO_PARTNER
+    r = pf[i, RADIUS]
+    if not prm.periodic_x:
+        ds = wall_contact_ds(pf[i, X], pf[i, UX], r, prm.lx)
+        if ds < best:
+            best = ds
+            code = WALL_XLO if pf[i, UX] < 0.0 else WALL_XHI
+    if not prm.periodic_z:
+        ds = wall_contact_ds(pf[i, Z], pf[i, UZ], r, prm.lz)
+        if ds < best:
+            best = ds
+            code = WALL_ZLO if pf[i, UZ] < 0.0 else WALL_ZHI
+    return best, code
 
 
 @kernel(inline=True)

@@ -214,7 +214,7 @@ def start(w, prm, dyn):
 
     The run depends on nothing the slots held before: dyn.clear resets each particle's
     slots, and the large particles are predicted first, since under the exact force a disk's
-    test of its contact with one reads that particle's next event (engine._scan_large_exact;
+    test of its contact with one reads that particle's next event (forced.scan_large_exact;
     docs/engine.md, "Horizons")."""
     pi = w.pi
     build_cells(w.pf, pi, w.head, w.link, prm)
