@@ -1,14 +1,14 @@
 """The event loop, generic over the dynamics: one scheduler for every motion evmd integrates.
 
-A dynamics (engine.py: free flight with friction in rescaled time s, kicks and the pulled
-intruder; growth.py: Lubachevsky-Stillinger disks growing in real time t) hands the loop a
-``Dynamics`` namedtuple of its handlers, built inside its own jitted entry point, so numba
-compiles one loop per dynamics with direct calls and caches it like any kernel. The loop and
-the start are inlined into the dynamics' entry points (numba's inline="always"): passed on to a
-function compiled on its own, the namedtuple would carry the handlers' addresses as values, and
-numba does not cache machine code with such addresses (nor can a namedtuple made in Python be
-cached: its type holds them). The loop owns
-what every dynamics shares (DynamO's scheduler):
+A dynamics (engine.py with forced.py: free flight with friction in rescaled time s, kicks
+and the pulled intruder; growth.py: Lubachevsky-Stillinger disks growing in real time t)
+hands the loop a ``Dynamics`` namedtuple of its handlers, built inside its own jitted entry
+point, so numba compiles one loop per dynamics with direct calls and caches it like any
+kernel. The loop and the start are inlined into the dynamics' entry points (numba's
+inline="always"): passed on to a function compiled on its own, the namedtuple would carry the
+handlers' addresses as values, and numba does not cache machine code with such addresses (nor
+can a namedtuple made in Python be cached: its type holds them). The loop owns what every
+dynamics shares (DynamO's scheduler):
 
 * one scheduled event per particle, ordered by the tournament tree (calendar.py), whose
   key a dynamics' ``predict`` sets to the earliest of the particle's event slots
