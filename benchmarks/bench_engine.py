@@ -194,13 +194,14 @@ def hint_accuracy(n, eta, events=100_000):
     skipped)}."""
     import numpy as np
 
-    from evmd.kernels import calendar, engine
+    from evmd.kernels import calendar, nlist
     from evmd.kernels.layout import PARTNER
 
     sims, _ = _numberings(n, eta, 20 * n)
     out = {}
     for labels, sim in sims.items():
         w, cal = sim.w, sim.w.cal
+        _, advance = nlist.loop_kernels(sim.prm)
         skip = calendar.hint_skip(cal)
         hit = hit_full = 0
         for _ in range(events):
@@ -208,7 +209,7 @@ def hint_accuracy(n, eta, events=100_000):
             partner = w.pi[i, PARTNER]
             hint = calendar.runner_up(cal, i, skip, partner)
             full = calendar.runner_up(cal, i, 0, partner)
-            engine.advance(w, sim.prm, sim.rng, np.inf, 1, 1 << 62, np.inf)
+            advance(w, sim.prm, sim.rng, np.inf, 1, 1 << 62, np.inf)
             nxt = calendar.top(cal)[0]
             hit += nxt == hint
             hit_full += nxt == full

@@ -165,6 +165,16 @@ class Run:
     """root seed; the run is a pure function of (config, seed)"""
     watchdog_factor: float = 1000.0
     """stop if events per unit time exceed this multiple of the Enskog estimate"""
+    neighbour_search: str = "auto"
+    """how the engine finds the disks a disk can hit: "cells" (cell lists and cell-crossing
+    events), "lists" (neighbour lists with a shell, rebuilt when a disk leaves its shell;
+    not with pair kicks or intruder.force_model = "exact"), "auto" (lists at packing
+    fraction >= 0.6 where they apply, else cells: the faster of the two,
+    docs/performance.md). The same physics either way; trajectories differ in round-off"""
+    neighbour_shell: Any = "auto"
+    """[R_s] the lists' shell: a disk's list holds every disk within R_i + R_j + shell of
+    it, and is rebuilt when the disk has moved shell/2; "auto": 1.2 at packing fraction 0.8
+    rising to 2.0 at 0.6 (made 10% smaller whenever a list overflows)"""
 
 
 @dataclass
@@ -419,7 +429,7 @@ def _coerce(name, val, default):
         return float(val)
     if isinstance(default, str) and not isinstance(val, str) and name not in (
             "driving.frequency", "driving.amplitude", "intruder.kick_interval",
-            "intruder.position"):
+            "intruder.position", "run.neighbour_shell"):
         raise ConfigError(f"{name} must be a string, got {short(val)}")
     if isinstance(val, numbers.Real) and not _is_bool(val):
         return float(val)
@@ -428,6 +438,7 @@ def _coerce(name, val, default):
     return val
 
 
+NEIGHBOUR_SEARCHES = ("auto", "cells", "lists")
 SEED_LIMIT = 2**63  # seeds are stored as HDF5 int64 attributes
 
 
@@ -539,6 +550,12 @@ def validate(cfg: Config, plan: bool = True) -> None:
            "an integer 0 <= seed < 2**63 (stored as a 64-bit integer)")
     _check("run.watchdog_factor", r.watchdog_factor,
            _finite(r.watchdog_factor) and r.watchdog_factor > 1, "a finite number > 1")
+    _check("run.neighbour_search", r.neighbour_search, r.neighbour_search in NEIGHBOUR_SEARCHES,
+           " | ".join(NEIGHBOUR_SEARCHES))
+    sh = r.neighbour_shell
+    _check("run.neighbour_shell", sh,
+           sh == "auto" or (_finite(sh) and 0.0 < sh <= 10.0),
+           '"auto" or a number in (0, 10] [R_s]')
     for key in ("trajectory_interval", "checkpoint_interval", "checkpoint_wall_seconds"):
         v = getattr(o, key)
         _check(f"output.{key}", v, _finite(v) and v >= 0, "a finite number >= 0")

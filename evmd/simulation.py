@@ -136,7 +136,11 @@ class Simulation:
     # event predicted from the old values (a silently wrong run); set ``state`` instead.
     @property
     def positions(self) -> np.ndarray:
-        """Read-only view of the positions [R_s] (valid between runs, when all clocks agree)."""
+        """Read-only view of the positions [R_s] in the box (valid between runs, when all
+        clocks agree); with neighbour lists (run.neighbour_search) a read-only copy, wrapped
+        into the box (the lists wrap a disk only when it leaves its shell)."""
+        if self.loop.lists:
+            return _read_only(self.loop.positions_in_box()[0])
         return _read_only(self.w.pf[:, L.X:L.Z + 1])
 
     @property
@@ -161,7 +165,10 @@ class Simulation:
 
     @property
     def image(self) -> np.ndarray:
-        """Read-only view of the periodic image counters (unwrapped = x + image * L)."""
+        """Read-only view of the periodic image counters (unwrapped = positions + image * L;
+        a copy with neighbour lists, as ``positions``)."""
+        if self.loop.lists:
+            return _read_only(self.loop.positions_in_box()[1])
         return _read_only(self.w.pi[:, L.IMAGE_X:L.IMAGE_Z + 1])
 
     @property
@@ -334,6 +341,7 @@ class Simulation:
             "derived": self.derived.to_dict(),
             "box": {"lx": box.lx, "lz": box.lz, "boundary": box.boundary},
             "start_meta": dict(self.start_meta), "operations": ops,
+            "neighbour_shell": float(self.prm.shell),  # made smaller after a full list
             "world": {name: np.array(a, copy=True) for name, a in self.w._asdict().items()
                       if name not in L.DERIVED_ARRAYS},
         }
@@ -356,7 +364,8 @@ class Simulation:
         rng.bit_generator.state = ckpt["rng_state"]
         world = restore_world(ckpt["world"])
         # prefetching depends on the machine resumed on, not on the run (results are the same)
-        params = with_prefetch(engine_params(stored_cfg, derived, box, len(world.large_ids)),
+        params = engine_params(stored_cfg, derived, box, len(world.large_ids))
+        params = with_prefetch(params._replace(shell=float(ckpt.get("neighbour_shell", 0.0))),
                                world, started=True)
         loop = EventLoop(world, params, rng, float(ckpt["time"]), box,
                          cfg.run.watchdog_factor * derived.expected_event_rate,

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from evmd import Box, Config, Simulation, State
-from evmd.kernels import engine
+from evmd.kernels import engine, nlist
 from evmd.kernels import layout as L
 from evmd.kernels.dynamics import s_of_t, t_of_s
 
@@ -62,7 +62,8 @@ class KernelStepper:
                 continue
             partner = int(w.pi[i, L.PARTNER])
             c0 = int(w.counters[L.C_COLLISIONS] + w.counters[L.C_WALL])
-            status, _, _ = engine.advance(w, prm, self.sim.rng, self.s_end, 1, 1 << 62, 1e300)
+            _, advance = nlist.loop_kernels(prm)  # the cells' or the neighbour lists'
+            status, _, _ = advance(w, prm, self.sim.rng, self.s_end, 1, 1 << 62, 1e300)
             assert status in (L.ST_BUDGET, L.ST_DONE)
             if int(w.counters[L.C_COLLISIONS] + w.counters[L.C_WALL]) > c0:
                 pos, vel = self.synced(s)

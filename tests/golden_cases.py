@@ -47,7 +47,29 @@ CASES = {
     # event times show (the "dense" case above missed such a change; reference made at ba71039)
     "dense_large": {"system": {"n": 1000, "packing_fraction": 0.8},
                     "run": {"duration": 0.5, "sample_interval": 0.1, "seed": 13}},
+    # the cases above run on the cell lists (_cells_search); these on the neighbour lists
+    # (reference digests made by the commit that made the lists the default at eta >= 0.6)
+    "dense_lists": {"system": {"n": 1000, "packing_fraction": 0.8},
+                    "run": {"duration": 0.5, "sample_interval": 0.1, "seed": 13,
+                            "neighbour_search": "lists"}},
+    "intruder_lists": {"system": {"n": 300, "packing_fraction": 0.6, "boundary": "periodic-x",
+                                  "aspect_ratio": 0.5},
+                       "dynamics": {"restitution": 0.9, "friction": 1.0},
+                       "intruder": {"enabled": True, "force": 5.0},
+                       "run": {"duration": 3.0, "sample_interval": 0.1, "seed": 3,
+                               "neighbour_search": "lists"},
+                       "output": {"trajectory_interval": 0.5}},
 }
+
+
+def _cells_search(cfg: dict) -> dict:
+    """Pin the cell lists where this evmd knows other neighbour searches and the case names
+    none (the reference digests of those cases were made on the cells)."""
+    if "neighbour_search" in evmd.Config().to_dict()["run"] and \
+            "neighbour_search" not in cfg.get("run", {}):
+        cfg = json.loads(json.dumps(cfg))
+        cfg.setdefault("run", {})["neighbour_search"] = "cells"
+    return cfg
 
 
 def _kick_force_model(cfg: dict) -> dict:
@@ -85,7 +107,7 @@ def _state_arrays(st) -> dict:
 def digests(tmp: Path) -> dict:
     out = {}
     for name, cfg in CASES.items():
-        cfg = _kick_force_model(cfg)
+        cfg = _cells_search(_kick_force_model(cfg))
         d = Path(tmp) / name
         evmd.run(cfg, d)
         run = evmd.RunData(d)

@@ -8,7 +8,10 @@ kicks (periodic, gamma = 0), walls (inelastic walls, friction) and two compresse
 states (Lubachevsky-Stillinger growth loop and equilibration; "dense_large", N = 1000 at
 eta 0.8, was added with digests made at ba71039, when the one event loop of
 kernels/scheduler.py replaced the growth's fork of it: the small case had not seen a change
-in the last bit of the growth's stored event times that the large one catches). Any change to the arithmetic of
+in the last bit of the growth's stored event times that the large one catches). These cases
+pin run.neighbour_search = "cells" (tests/golden_cases.py); "dense_lists" and
+"intruder_lists" run the same dense and intruder cases on the neighbour lists, with digests
+made when the lists became the default at eta >= 0.6. Any change to the arithmetic of
 the event loop, the start states, the seeding or the sampling changes a digest. The kernels
 use no fastmath, so the digests are those of IEEE double arithmetic on x86-64; a different
 libm (exp/log1p) could change them on another platform.

@@ -30,6 +30,12 @@ DRIVEN = {  # kicks and an intruder with force kicks on, in each case (their eve
         "dynamics": {"restitution": 0.9, "friction": 1.0},
         "driving": {"kind": "single"},
         "intruder": {"enabled": True, "force": 5.0, "force_model": "kicks"}},
+    "single-periodic-x-lists": {  # the same on the neighbour lists (kernels/nlist.py)
+        "system": {"n": 120, "packing_fraction": 0.5, "boundary": "periodic-x"},
+        "dynamics": {"restitution": 0.9, "friction": 1.0},
+        "driving": {"kind": "single"},
+        "intruder": {"enabled": True, "force": 5.0, "force_model": "kicks"},
+        "run": {"neighbour_search": "lists", "neighbour_shell": 0.8}},
     "pair-walls": {
         "system": {"n": 120, "packing_fraction": 0.5, "boundary": "walls"},
         "dynamics": {"restitution": 0.9, "friction": 0.0},
@@ -46,7 +52,7 @@ DRIVEN = {  # kicks and an intruder with force kicks on, in each case (their eve
 
 def with_run(cfg, duration, sample=0.05, traj=0.1, ckpt=0.0, **output):
     d = json.loads(json.dumps(cfg))
-    d["run"] = {"duration": duration, "sample_interval": sample, "seed": 11}
+    d["run"] = {**d.get("run", {}), "duration": duration, "sample_interval": sample, "seed": 11}
     d["output"] = {"trajectory_interval": traj, "checkpoint_interval": ckpt, **output}
     return evmd.Config.from_dict(d)
 

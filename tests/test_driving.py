@@ -243,28 +243,37 @@ def test_measured_amplitude_reaches_the_target_temperature():
     the target within 4 blocking sem, where Eq. (7) with omega_E misses it (eta = 0.6,
     eps = 0.7, gamma = 0.1: collisions dominate the dissipation and dissipate less per
     collision than molecular chaos says; measured T = 1.08 +- 0.006 with N = 600, seed 1).
-    The reference is the target itself: the calibration's purpose. Its residual error is the
-    noise of the last calibration round (sem of T over 10 time units at N = 600, ~0.01),
-    inside the tolerance."""
+    The reference is the target itself: the calibration's purpose. The calibrated run's
+    temperature has two independent errors: its own (the blocking sem) and the last
+    calibration round's, which sets p_dr from T measured over half a round: a relative error
+    d in that T gives the same relative error in the run's T (the amplitude's T^(3/2) rule).
+    The variance of a time average goes as 1/length beyond the correlation time, so that
+    error is the run's sem x sqrt(run length / half a round); the tolerance is 4 of the two
+    combined. (With the default 10-unit half rounds, seeds 1-3 on cells and lists gave T =
+    0.96-1.02; calibration_time = 60 makes that error sqrt(3) smaller.)"""
     from evmd.analysis import mean_sem
 
+    half = 30.0
     base = {"system": {"n": 600, "packing_fraction": 0.6},
             "dynamics": {"restitution": 0.7, "friction": 0.1},
             "run": {"duration": 60.0, "equilibration": 5.0, "sample_interval": 0.2}}
     temps = {}
     for amplitude in ("enskog", "measured"):
-        sim = Simulation(dict(base, driving={"amplitude": amplitude}), seed=1)
+        sim = Simulation(dict(base, driving={"amplitude": amplitude,
+                                             "calibration_time": 2 * half}), seed=1)
         rec = sim.add_operation(ObservableRecorder(0.2))
         sim.run(until=65.0)
         a = rec.arrays()
-        temps[amplitude] = mean_sem(a["temperature"][a["time"] >= 5.0])
+        t_run = a["temperature"][a["time"] >= 5.0]
+        temps[amplitude] = mean_sem(t_run)
         if amplitude == "measured":
             cal = sim.derived.calibration
             assert len(cal) == 3 and sim.derived.kick_amplitude_source == "measured"
             assert sim.derived.kick_amplitude == cal[-1]["next_kick_amplitude"]
+            sigma_cal = temps[amplitude].sem * math.sqrt(base["run"]["duration"] / half)
     ens, meas = temps["enskog"], temps["measured"]
     assert abs(ens.mean - 1.0) > 4 * ens.sem, ens  # the effect the option corrects
-    assert abs(meas.mean - 1.0) < 4 * meas.sem, meas
+    assert abs(meas.mean - 1.0) < 4 * np.hypot(meas.sem, sigma_cal), (meas, sigma_cal)
 
 
 def test_given_amplitude_is_used_as_is():

@@ -542,7 +542,7 @@ def test_cell_grid_unchanged_at_ordinary_densities(eta):
     runs at ordinary densities keep their cells (and stay bitwise what they were)."""
     from evmd.model.setup import cells_along as _cells_along
 
-    cfg = {"system": {"n": 500, "packing_fraction": eta}}
+    cfg = {"system": {"n": 500, "packing_fraction": eta}, "run": {"neighbour_search": "cells"}}
     sim = evmd.Simulation(cfg)
     w = 2.0 * sim.radii.max()
     assert (sim.derived.ncx, sim.derived.ncz) == (_cells_along(sim.box.lx, w),

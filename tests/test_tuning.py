@@ -69,9 +69,10 @@ def test_measurement_changes_no_result(fresh_cache, monkeypatch):
 def test_copy_world_is_deep_and_keeps_the_link_view():
     sim = evmd.Simulation({"system": {"n": 200, "packing_fraction": 0.5}, "run": {"seed": 1}})
     w = tuning.copy_world(sim.w)
-    for name in sim.w._fields:
-        assert np.array_equal(getattr(w, name), getattr(sim.w, name))
+    for name in sim.w._fields:  # bytes: pif, a float32 view of integers, holds NaNs
+        assert getattr(w, name).tobytes() == getattr(sim.w, name).tobytes()
     assert np.shares_memory(w.link, w.pf) and not np.shares_memory(w.pf, sim.w.pf)
+    assert np.shares_memory(w.pif, w.pi) and not np.shares_memory(w.pi, sim.w.pi)
     w.link[0, L.COUNT] += 1
     assert sim.w.link[0, L.COUNT] + 1 == w.link[0, L.COUNT]
     assert w.pf.ctypes.data % 64 == 0

@@ -17,9 +17,11 @@ INF = np.inf
 
 
 @kernel(inline=True)
-def insert(pi, head, link, i, c):
+def insert(pi, head, link, nxt, i, c):
+    """Put disk i at the head of cell c's list; its forward link is link[i, nxt] (the cells'
+    link[:, NXT], or the neighbour lists' centre grid pi[:, NB_NXT], nlist.py)."""
     h = head[c]
-    link[i, NXT] = h
+    link[i, nxt] = h
     pi[i, PRV] = -1
     if h >= 0:
         pi[h, PRV] = i
@@ -28,11 +30,12 @@ def insert(pi, head, link, i, c):
 
 
 @kernel(inline=True)
-def remove(pi, head, link, i):
+def remove(pi, head, link, nxt, i):
+    """Take disk i out of its cell's list (forward links link[:, nxt], as insert)."""
     p = pi[i, PRV]
-    n = link[i, NXT]
+    n = link[i, nxt]
     if p >= 0:
-        link[p, NXT] = n
+        link[p, nxt] = n
     else:
         head[pi[i, CELL]] = n
     if n >= 0:
@@ -179,9 +182,10 @@ def prefetch_block(pf, pi, head, prm, i):
 
 
 @kernel(inline=True)
-def scan_block(pf, pi, head, link, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, best, bestj, pair_delay):
+def scan_block(pf, pi, head, link, nxt, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, best, bestj,
+               pair_delay):
     """Earliest contact of disk i (streamed to s) with the disks of a block of cells (ranges
-    from cell_range / new_strip). ``pair_delay(pf, prm, j, s, xi, zi, uxi, uzi, ri, best)``
+    from cell_range / new_strip), walking the forward links link[:, nxt] (as insert). ``pair_delay(pf, prm, j, s, xi, zi, uxi, uzi, ri, best)``
     is the dynamics' contact-delay primitive (engine: rescaled free flight, growth: growing disks);
     numba specialises and inlines it per caller. It is also given ``best``, the earliest
     contact so far, and may return inf for a pair that cannot come before it (the result
@@ -205,7 +209,7 @@ def scan_block(pf, pi, head, link, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, best, 
                     if d < best:
                         best = d
                         bestj = j
-                j = link[j, NXT]
+                j = link[j, nxt]
     return best, bestj
 
 
@@ -215,8 +219,8 @@ def scan_strip(pf, pi, head, link, prm, i, s, d, best, bestj, pair_delay):
     direction d (strip_of; nothing if the strip is empty)."""
     xlo, xhi, xw, zlo, zhi, zw = strip_of(pi, prm, i, d)
     if xlo <= xhi and zlo <= zhi:
-        best, bestj = scan_block(pf, pi, head, link, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, best,
-                                 bestj, pair_delay)
+        best, bestj = scan_block(pf, pi, head, link, NXT, prm, i, s, xlo, xhi, xw, zlo, zhi,
+                                 zw, best, bestj, pair_delay)
     return best, bestj
 
 
@@ -226,7 +230,7 @@ def scan_neighbours(pf, pi, head, link, large_ids, prm, i, s, best, bestj, pair_
     of its cell block (block_of) and the large particles, which are not in the cell lists.
     Merged into (best, bestj); ``pair_delay`` as in scan_block."""
     xlo, xhi, xw, zlo, zhi, zw = block_of(pi, prm, i)
-    best, bestj = scan_block(pf, pi, head, link, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, best,
+    best, bestj = scan_block(pf, pi, head, link, NXT, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, best,
                              bestj, pair_delay)
     return scan_large(pf, large_ids, prm, i, s, best, bestj, pair_delay)
 
@@ -263,7 +267,7 @@ def build(pf, pi, head, link, prm):
             link[i, NXT] = -1
             pi[i, PRV] = -1
         else:
-            insert(pi, head, link, i, cx + prm.ncx * cz)
+            insert(pi, head, link, NXT, i, cx + prm.ncx * cz)
 
 
 @kernel(inline=True)
@@ -323,5 +327,5 @@ def move_to_neighbour(pf, pi, head, link, prm, i, d):
     if pi[i, LARGE]:
         pi[i, CELL] = nc
     else:
-        remove(pi, head, link, i)
-        insert(pi, head, link, i, nc)
+        remove(pi, head, link, NXT, i)
+        insert(pi, head, link, NXT, i, nc)

@@ -20,6 +20,7 @@ import numpy as np
 
 from . import calendar, forced, scheduler
 from .boundaries import minimum_image, reflect
+from .cells import build as build_cells
 from .cells import move_to_neighbour, scan_neighbours
 from .driving import apply_impulse, choose_partner
 from .dynamics import (
@@ -287,4 +288,5 @@ def rebase(w, prm, s_e):
 def start(w, prm):
     """Build cells and predict every particle's events (scheduler.start; KICK_T and FORCE_T
     already set); all particles must be at clock 0 with true velocities."""
+    build_cells(w.pf, w.pi, w.head, w.link, prm)
     scheduler.start(w, prm, _dynamics())

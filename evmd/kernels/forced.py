@@ -206,8 +206,8 @@ def predict_exact(pf, pe, pi, cal, head, link, large_ids, prm, i, s):
     z = pf[i, Z]
     r = pf[i, RADIUS]
     xlo, xhi, xw, zlo, zhi, zw = block_of(pi, prm, i)
-    best, bestj = scan_block(pf, pi, head, link, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, best,
-                             bestj, pair_ds)
+    best, bestj = scan_block(pf, pi, head, link, NXT, prm, i, s, xlo, xhi, xw, zlo, zhi, zw,
+                             best, bestj, pair_ds)
     scheduler.store_crossing(pf, pe, pi, prm, i, s, event_time)
     sb = event_s(s, best, prm.gamma)
     if sb == INF:

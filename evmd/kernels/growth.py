@@ -29,6 +29,7 @@ import numpy as np
 
 from . import scheduler
 from .boundaries import minimum_image
+from .cells import build as build_cells
 from .cells import move_to_neighbour, scan_large, scan_neighbours, scan_strip
 from .dynamics import position_at, stream
 from .layout import (
@@ -335,4 +336,5 @@ def synchronise(w, t):
 def start(w, gp):
     """Build the cell lists and predict every particle's events (scheduler.start; all clocks
     at 0)."""
+    build_cells(w.pf, w.pi, w.head, w.link, gp)
     scheduler.start(w, gp, _dynamics())

@@ -28,7 +28,8 @@ import numpy as np
 # Version of this layout; stored in checkpoints, which only resume under the same layout.
 # 4: Params.exact_force_x/z (the exact constant force on the large particles).
 # 5: pi PRESSED / PRESSED_HIT and Params.pressed_interval (pressed contacts, exact force).
-LAYOUT_VERSION = 5
+# 6: neighbour lists (kernels/nlist.py): World.nb, pi NB_* columns, Params.shell.
+LAYOUT_VERSION = 6
 
 # --- pf columns (float64, 64-byte rows): everything a neighbour test or a collision reads.
 # Kept to one cache line per disk so that the hot data of N = 20000 disks (1.3 MB) fits L2.
@@ -56,12 +57,16 @@ FORCE_S = 6
 MASS = 7       # [m_s] (only event handlers need it)
 NE = 8
 
-# --- pi columns (int32, 64-byte rows; 1-2, 14-15 free)
+# --- pi columns (int32, 64-byte rows). Columns 1-2 and 15 are float32 (read through the
+# view World.pif) and, like 14, used by the neighbour lists only (kernels/nlist.py)
 PRV = 0        # cell-list back link (read only when a disk leaves a cell)
+NB_CX = 1      # neighbour lists: float32 centre of the disk's list
+NB_CZ = 2
 CELL = 3       # cell index cx + ncx * cz
 PARTNER = 4    # collision partner, or a WALL_* code (< 0), or NO_PARTNER
 PCOUNT = 5     # partner's COUNT when the collision was predicted
-CROSS_DIR = 6  # 0:-x 1:+x 2:-z 3:+z
+CROSS_DIR = 6  # 0:-x 1:+x 2:-z 3:+z (cells); neighbour lists: NB_NXT
+NB_NXT = 6     # neighbour lists: next disk in the centre's cell (no cell crossings there)
 SPECIES = 7    # 0 small, 1 big, 2 intruder
 IMAGE_X = 8    # periodic image counters: unwrapped = x + IMAGE_X * lx
 IMAGE_Z = 9
@@ -70,6 +75,8 @@ KICKABLE = 11  # 1: takes part in the stochastic kicks
 PRESSED = 12   # 1: a forced large particle in a pressed contact: the exact force arrives as
                # impulses every Params.pressed_interval (FORCE_T the next), its path is straight
 PRESSED_HIT = 13  # 1: it collided since its last pressed-contact impulse
+NB_COUNT = 14  # neighbour lists: entries in World.nb[i]
+NB_R = 15      # neighbour lists: float32 radius (a list rebuild reads one row per candidate)
 NI = 16
 
 # --- link columns: World.link is an (N, 2) int32 view of pf[:, LINKS] (link_view)
@@ -92,6 +99,9 @@ World = namedtuple(
         "counters",   # (N_COUNTERS,) int64, see C_*
         "accum",      # (N_ACCUMULATORS,) float64, see F_*
         "pairs",      # (N_SPECIES, N_SPECIES) int64 collisions per species pair (a <= b)
+        "nb",         # (N, capacity) int32 neighbour lists (kernels/nlist.py); (N, 0) with
+                      # the cell lists
+        "pif",        # (N, NI) float32 view of pi (the lists' centres and radii; not stored)
     ],
 )
 
@@ -125,13 +135,14 @@ def new_link(pf):
 WORLD_DTYPES = {
     "pf": np.float64, "pe": np.float64, "pi": np.int32, "cal": np.float64, "head": np.int64,
     "link": np.int32, "large_ids": np.int64, "force": np.float64, "counters": np.int64,
-    "accum": np.float64, "pairs": np.int64,
+    "accum": np.float64, "pairs": np.int64, "nb": np.int32, "pif": np.float32,
 }
 
 # World arrays a checkpoint does not store, with how to make each from the stored ones:
 # views of them, which must be views of the restored arrays (a copy would detach the cell
 # links and counters from pf)
-DERIVED_ARRAYS = {"link": lambda arrays: link_view(arrays["pf"])}
+DERIVED_ARRAYS = {"link": lambda arrays: link_view(arrays["pf"]),
+                  "pif": lambda arrays: arrays["pi"].view(np.float32)}
 
 # Scalars; all floats in simulation units (R_s = 1, m_s = 1, k_B T = 1).
 Params = namedtuple(
@@ -158,6 +169,7 @@ Params = namedtuple(
         "pressed_interval",    # exact force: Delta t of the impulses F Delta t in a pressed
                                # contact (the pair would meet again within it) [time]; inf:
                                # the force acts continuously there too (pressed_contacts = "bounce")
+        "shell",               # neighbour lists' shell [R_s] (kernels/nlist.py); 0: cell lists
         "prefetch",            # cache prefetches (prefetch_level): 0 none, 1 event rows,
                                # the next event's rows and the calendar path, 2 also cell
                                # blocks; no effect on results
@@ -223,6 +235,9 @@ C_GUARDED = 7
 C_KICK_FALLBACK = 8
 C_PRESSED_CONTACTS = 9   # pressed contacts entered (exact force)
 C_PRESSED_KICKS = 10     # impulses F Delta t delivered in pressed contacts
+C_LIST_EXPIRIES = 11     # neighbour lists: a disk left its shell, its list was rebuilt
+C_LIST_SHRINKS = 12      # neighbour lists: a list was full, the shell was made 10% smaller
+C_LIST_FULL = 13         # neighbour lists: 1 while a full list waits for the shrink (halt)
 N_COUNTERS = 16
 COUNTER_NAMES = {
     C_EVENTS: "events",
@@ -236,6 +251,8 @@ COUNTER_NAMES = {
     C_KICK_FALLBACK: "pair_kick_fallbacks",
     C_PRESSED_CONTACTS: "pressed_contacts",
     C_PRESSED_KICKS: "pressed_kicks",
+    C_LIST_EXPIRIES: "list_expiries",
+    C_LIST_SHRINKS: "list_shrinks",
 }
 
 F_VIRIAL = 0           # sum over pair collisions of sigma_ij |Delta p_ij| [m_s R_s^2/time]

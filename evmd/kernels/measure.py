@@ -4,7 +4,7 @@ import numpy as np
 
 from .boundaries import minimum_image
 from .cells import block_of, wrap
-from .layout import LARGE, NXT, RADIUS, X, Z
+from .layout import LARGE, NB_NXT, NXT, RADIUS, X, Z
 from ._jit import kernel
 
 
@@ -19,9 +19,11 @@ def _rel_gap(pf, prm, i, j):
 @kernel
 def min_gap(w, prm):
     """Smallest relative gap (r_ij - sigma_ij)/sigma_ij over all pairs that could touch, and
-    the pair (uses the cell lists, so no touching pair is missed)."""
+    the pair (uses the cell lists, or with neighbour lists the grid of their centres, each
+    disk within shell/2 of its centre: no touching pair is missed)."""
     pf = w.pf
     pi = w.pi
+    lists = w.nb.shape[1] > 0
     best = np.inf
     bi = -1
     bj = -1
@@ -40,7 +42,7 @@ def min_gap(w, prm):
                             best = g
                             bi = i
                             bj = j
-                    j = w.link[j, NXT]
+                    j = pi[j, NB_NXT] if lists else w.link[j, NXT]
         if large:
             for j in w.large_ids:
                 if j > i:

@@ -46,13 +46,12 @@ from collections import namedtuple
 import numpy as np
 
 from . import calendar
-from .cells import build as build_cells
 from .cells import (
     crossing_ds, prefetch_block, prefetch_disk, prefetch_next_disk, scan_large, scan_strip,
 )
 from .layout import (
     C_EVENTS, C_STALE, CELL, COLL_S, COUNT, CROSS_DIR, CROSS_S, FORCE_S, KICK_S, LARGE,
-    NO_PARTNER, PARTNER, PCOUNT, ST_BUDGET, ST_DONE, ST_HALT, ST_NAN, ST_WATCHDOG, UX, UZ, X, Z,
+    NB_COUNT, NO_PARTNER, PARTNER, PCOUNT, ST_BUDGET, ST_DONE, ST_HALT, ST_NAN, ST_WATCHDOG, UX, UZ, X, Z,
 )
 from ._jit import kernel, prefetch_row
 
@@ -123,6 +122,14 @@ def predict_after_crossing(pf, pe, pi, cal, head, link, large_ids, prm, i, s, d,
 
 
 # ----------------------------------------------------------------------------- the loop
+@kernel(inline=True)
+def prefetch_list(pf, pi, nb, i):
+    """Start loading the rows of the disks in i's neighbour list (nlist.py; its prediction
+    reads them)."""
+    for k in range(pi[i, NB_COUNT]):
+        prefetch_row(pf, nb[i, k])
+
+
 @kernel(inline=True)
 def never_halt(w, limit):
     """``halt`` of a dynamics without a stop of its own."""
@@ -199,8 +206,11 @@ def advance(w, prm, dyn, rng, s_end, max_events, watch_events, max_event_rate, h
             a = -1
         else:
             b = dyn.system_event(w, prm, i, s, rng)
-        if prm.prefetch >= 2 and a >= 0 and b >= 0:
-            prefetch_block(pf, pi, w.head, prm, b)  # scanned after a's prediction
+        if prm.prefetch >= 2 and a >= 0 and b >= 0:  # what b's prediction scans after a's
+            if w.nb.shape[1]:
+                prefetch_list(pf, pi, w.nb, b)
+            else:
+                prefetch_block(pf, pi, w.head, prm, b)
         for k in range(2):
             q = a if k == 0 else b
             if q >= 0:
@@ -209,15 +219,14 @@ def advance(w, prm, dyn, rng, s_end, max_events, watch_events, max_event_rate, h
 
 @kernel(inline=True)
 def start(w, prm, dyn):
-    """Build the cell lists and predict every particle's events at event time 0 (all
-    particles at clock 0).
+    """Predict every particle's events at event time 0 (all particles at clock 0; the
+    neighbour search's structure, cells or lists, built by the dynamics' own start).
 
     The run depends on nothing the slots held before: dyn.clear resets each particle's
     slots, and the large particles are predicted first, since under the exact force a disk's
     test of its contact with one reads that particle's next event (forced.scan_large_exact;
     docs/engine.md, "Horizons")."""
     pi = w.pi
-    build_cells(w.pf, pi, w.head, w.link, prm)
     n = w.pf.shape[0]
     w.cal[0::2] = INF
     calendar.build(w.cal, n)

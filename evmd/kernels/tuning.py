@@ -116,8 +116,9 @@ def _store(path, key, entry):
 _MEMO = {}  # key -> level, for this process (also when no cache file can be written)
 
 
-def _key(nbytes):
-    return f"{_cpu_model()} | prefetch | 2^{size_class(nbytes)} B"
+def _key(nbytes, prm=None):
+    lists = " | lists" if prm is not None and prm.shell > 0.0 else ""
+    return f"{_cpu_model()} | prefetch | 2^{size_class(nbytes)} B{lists}"
 
 
 def _forced():
@@ -146,15 +147,20 @@ def copy_world(world):
 
 
 def measure_engine_levels(world, prm, started, rounds=ROUNDS, events=None):
-    """Median events per CPU-second of engine.advance at each prefetch level, on a copy of
-    ``world`` (``started``: its calendar is built; else engine.start runs on the copy first).
+    """Median events per CPU-second of the engine's advance (cells or lists: nlist.loop_kernels)
+    at each prefetch level, on a copy of ``world`` (``started``: its calendar is built; else
+    the engine's start runs on the copy first).
     Levels are interleaved and their order rotates each round."""
-    from . import engine
+    from . import engine, nlist
 
+    start, advance = nlist.loop_kernels(prm)
     w = copy_world(world)
     n = len(w.pf)
     if not started:
-        engine.start(w, prm._replace(prefetch=0))
+        start(w, prm._replace(prefetch=0))
+    shell = [prm.shell]  # the copy's, made smaller after a full list (as EventLoop does)
+    if w.counters[L.C_LIST_FULL]:
+        shell[0] = nlist.restart_smaller(w, prm._replace(prefetch=0)).shell
     rng = np.random.Generator(np.random.PCG64(12345))
     events = int(events or max(MIN_EVENTS, n // 4))
     watch = np.iinfo(np.int64).max
@@ -163,16 +169,19 @@ def measure_engine_levels(world, prm, started, rounds=ROUNDS, events=None):
     s_end = 0.5 / prm.gamma if prm.gamma > 0 else np.inf
 
     def chunk(level):
-        p = prm._replace(prefetch=level)
+        p = prm._replace(prefetch=level, shell=shell[0])
         left = events
         t0 = time.process_time()
         idle = 0
         while left > 0 and idle < 2:
-            status, _, done = engine.advance(w, p, rng, s_end, left, watch, np.inf)
+            status, s, done = advance(w, p, rng, s_end, left, watch, np.inf)
             left -= done
             idle = idle + 1 if done == 0 else 0
             if status == L.ST_DONE and s_end < np.inf:
                 engine.rebase(w, p, s_end)  # a new epoch, as Simulation.run starts one
+            elif status == nlist.ST_LIST_FULL and p.shell > 0.0:
+                p = nlist.restart_smaller(w, p, s)
+                shell[0] = p.shell
             elif status != L.ST_BUDGET:
                 break
         dt = time.process_time() - t0
@@ -197,7 +206,7 @@ def prefetch_level(world, prm, started=False):
     nbytes = world_bytes(world)
     if 8 * nbytes < L.cache_bytes(2):
         return 0
-    key = _key(nbytes)
+    key = _key(nbytes, prm)
     if key in _MEMO:
         return _MEMO[key]
     path = cache_file()

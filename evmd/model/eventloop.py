@@ -1,6 +1,7 @@
 """The event loop of one system: its arrays, its random stream, its clock, its epochs.
 
-``EventLoop.advance(t)`` runs the compiled kernel (kernels/engine.py) up to time ``t``
+``EventLoop.advance(t)`` runs the compiled kernel (kernels/engine.py on the cells,
+kernels/nlist.py on neighbour lists: Params.shell) up to time ``t``
 [time] in epochs of at most 1/gamma (the rescaled time s stays in [0, 1/gamma) with full
 precision), rebasing every particle to the epoch's end. It knows nothing of operations,
 files or configs: ``Simulation`` stops it at operation times, the packing module uses it
@@ -14,7 +15,7 @@ import time as _time
 
 import numpy as np
 
-from evmd.kernels import calendar, engine
+from evmd.kernels import calendar, engine, nlist
 from evmd.kernels import layout as L
 from evmd.kernels.dynamics import s_of_t, t_of_s_np
 from evmd.kernels.layout import ST_BUDGET, ST_DONE, ST_NAN, ST_WATCHDOG, Params, World
@@ -60,15 +61,24 @@ class EventLoop:
     def n(self) -> int:
         return self.world.pf.shape[0]
 
+    @property
+    def lists(self) -> bool:
+        """Whether the neighbour search is the neighbour lists (kernels/nlist.py)."""
+        return self.params.shell > 0.0
+
     def start(self):
-        """Build the cells and predict every event; all clocks must be 0 (a synchronised
-        state with true velocities)."""
-        engine.start(self.world, self.params)
+        """Build the cells (or lists) and predict every event; all clocks must be 0 (a
+        synchronised state with true velocities)."""
+        start, _ = nlist.loop_kernels(self.params)
+        start(self.world, self.params)
+        if self.lists and self.world.counters[L.C_LIST_FULL]:
+            self.params = nlist.restart_smaller(self.world, self.params)
 
     def compile(self):
         """Compile (or load from the cache) the event loop now, not inside a timed run."""
         if not self._compiled:
-            engine.advance(self.world, self.params, self.rng, 0.0, 0, 1, 1.0)
+            _, advance = nlist.loop_kernels(self.params)
+            advance(self.world, self.params, self.rng, 0.0, 0, 1, 1.0)
             self._compiled = True
 
     @property
@@ -114,9 +124,18 @@ class EventLoop:
             while True:
                 limit, temp = self._event_limit(s_now)
                 t0 = _time.perf_counter()
-                status, s_now, n_done = engine.advance(
+                _, advance = nlist.loop_kernels(self.params)
+                status, s_now, n_done = advance(
                     self.world, self.params, self.rng, s_end, events_per_call, watch, limit)
                 self.wall_seconds += _time.perf_counter() - t0
+                if status == nlist.ST_LIST_FULL and self.lists:
+                    # a list is full: synchronise at s_now (nothing there is processed yet),
+                    # a new epoch with a smaller shell
+                    self.params = nlist.restart_smaller(self.world, self.params, s_now)
+                    self.time += _t_of_s(s_now, gamma)
+                    s_end = float(s_of_t(t_end - self.time, gamma))
+                    s_now = 0.0
+                    continue
                 if interrupt is not None:
                     interrupt.check()
                 if progress is not None:
@@ -153,10 +172,30 @@ class EventLoop:
     def state(self) -> State:
         """Copy of the current state (valid when synchronised)."""
         w = self.world
-        return State(w.pf[:, L.X:L.Z + 1].copy(), w.pf[:, L.UX:L.UZ + 1].copy(),
+        pos, image = self.positions_in_box()
+        return State(pos, w.pf[:, L.UX:L.UZ + 1].copy(),
                      w.pf[:, L.RADIUS].copy(), w.pe[:, L.MASS].copy(),
-                     w.pi[:, L.SPECIES].copy(), self.box, w.pi[:, L.IMAGE_X:L.IMAGE_Z + 1].copy(),
-                     self.time)
+                     w.pi[:, L.SPECIES].copy(), self.box, image, self.time)
+
+    def positions_in_box(self):
+        """(positions [R_s], image counters), copies, with every position in the box: the
+        lists wrap a disk only when it leaves its shell, so it can be up to shell/2 outside a
+        periodic axis (the cells wrap it as it crosses)."""
+        w = self.world
+        pos = w.pf[:, L.X:L.Z + 1].copy()
+        image = w.pi[:, L.IMAGE_X:L.IMAGE_Z + 1].copy()
+        if self.lists:
+            for axis, length, periodic in ((0, self.box.lx, self.box.periodic_x),
+                                           (1, self.box.lz, self.box.periodic_z)):
+                if periodic:
+                    x = pos[:, axis]
+                    shift = np.floor(x / length)
+                    x -= shift * length
+                    up = x >= length  # -tiny + length rounds to length
+                    x[up] -= length
+                    shift[up] += 1.0
+                    image[:, axis] += shift.astype(image.dtype)
+        return pos, image
 
     # ------------------------------------------------------------------ measurements
     def counters(self) -> dict:

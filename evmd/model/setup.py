@@ -71,6 +71,9 @@ class Derived:
     pressed_interval: float = math.inf
     """force_model = "exact" with pressed_contacts = "impulses": Delta t of the impulses
     F Delta t in a pressed contact [time] (inf: none)"""
+    neighbour_shell: float = 0.0
+    """[R_s] shell of the neighbour lists (run.neighbour_search resolved; the grid above is
+    then the grid of the lists' centres, the window in its cells); 0: cell lists"""
 
     def to_dict(self):
         return asdict(self)
@@ -124,19 +127,97 @@ def derive(cfg: Config, state: State) -> Derived:
     fluid = state.species != INTRUDER
     r_fluid = float(state.radii[fluid].max()) if fluid.any() else float(state.radii.max())
     box = state.box
-    w_min = cell_width(box, max(2.0 * r_fluid, cfg.system.cell_size), state.n)
-    ncx = cells_along(box.lx, w_min)
-    ncz = cells_along(box.lz, w_min)
-    winx, winz = cell_windows(state.radii, ~fluid, box, ncx, ncz, w_min, "a periodic axis")
+    shell = neighbour_shell(cfg, state, kind, eta, r_fluid)
+    if shell:
+        ncx, ncz, w_min, winx, winz = list_grid(state, r_fluid, shell)
+    else:
+        w_min = cell_width(box, max(2.0 * r_fluid, cfg.system.cell_size), state.n)
+        ncx = cells_along(box.lx, w_min)
+        ncz = cells_along(box.lz, w_min)
+        winx, winz = cell_windows(state.radii, ~fluid, box, ncx, ncz, w_min, "a periodic axis")
     n = state.n
     v_th = math.sqrt(cfg.driving.temperature / masses.min())
-    rate = n * (omega / 2 + f_dr * (kind != "none") + 4.0 * v_th / w_min)
+    # crossings (or list expiries: a disk moves shell/2) per disk and unit time, roughly
+    rate = n * (omega / 2 + f_dr * (kind != "none") + 4.0 * v_th / (shell or w_min))
     if math.isfinite(force_dt):
         rate += 1.0 / force_dt
     source = amplitude if isinstance(amplitude, str) else "given"
     return Derived(box.lx, box.lz, n, eta, omega, m_eff, kind, f_dr if kind != "none" else 0.0,
                    p_dr, force_dt, ncx, ncz, box.lx / ncx, box.lz / ncz, winx, winz, rate,
-                   source, pressed_interval=pressed_dt)
+                   source, pressed_interval=pressed_dt, neighbour_shell=shell)
+
+
+# ----------------------------------------------------------------------------- neighbour lists
+LIST_CAPACITY = 12   # entries per neighbour list (int32): 48 bytes per disk
+LIST_MIN_ETA = 0.6   # "auto": lists from this packing fraction on (docs/performance.md)
+
+
+def auto_shell(eta: float) -> float:
+    """The lists' shell [R_s] of run.neighbour_shell = "auto": the fastest measured, 1.2 at
+    eta = 0.8 and 1.6 at 0.7 (docs/performance.md), continued linearly and kept in [1.2,
+    2.0]."""
+    return float(min(2.0, max(1.2, 1.2 + 4.0 * (0.8 - eta))))
+
+
+def neighbour_shell(cfg: Config, state: State, kind: str, eta: float, r_fluid: float) -> float:
+    """run.neighbour_search resolved: the lists' shell [R_s], or 0 for the cell lists.
+    "lists" where they cannot be used is a ConfigError naming why; "auto" then takes cells."""
+    want = cfg.run.neighbour_search
+    if want == "cells":
+        return 0.0
+    sh = cfg.run.neighbour_shell
+    shell = auto_shell(eta) if sh == "auto" else float(sh)
+    why = ""
+    if kind == "pair":
+        why = "pair kicks (driving.kind = \"pair\") find their partner through the cells"
+    elif cfg.intruder.enabled and cfg.intruder.force_model == "exact":
+        why = 'the exact force (intruder.force_model = "exact") predicts on the cells'
+    else:
+        why = _list_grid_problem(state, r_fluid, shell)
+    if why:
+        if want == "lists":
+            raise ConfigError(f'run.neighbour_search = "lists" is not possible here: {why}; '
+                              f'use "cells" or "auto"')
+        return 0.0
+    if want == "auto" and eta < LIST_MIN_ETA:
+        return 0.0
+    return shell
+
+
+def list_grid(state: State, r_fluid: float, shell: float):
+    """(ncx, ncz, width, winx, winz) of the grid of the lists' centres: cells at least
+    2 R_max + shell wide (R_max of the fluid: large particles are in no list), widened in a
+    dilute box as cell_width does; the window (in cells) holds every centre within
+    R_large + R_max + shell of a large particle's centre."""
+    from evmd.kernels.nlist import SLACK
+    box = state.box
+    w_min = cell_width(box, (2.0 * r_fluid + shell + 2 * SLACK) * (1.0 + 1e-6), state.n)
+    ncx = cells_along(box.lx, w_min)
+    ncz = cells_along(box.lz, w_min)
+    large = state.species == INTRUDER
+    reach = float(state.radii[large].max()) + r_fluid + shell if large.any() else 0.0
+    winx = max(1, math.ceil(reach / (box.lx / ncx)))
+    winz = max(1, math.ceil(reach / (box.lz / ncz)))
+    return ncx, ncz, w_min, winx, winz
+
+
+def _list_grid_problem(state: State, r_fluid: float, shell: float) -> str:
+    """Why the lists cannot run in this box ("" if they can): on a periodic axis every pair
+    within reach must be nearer than half the box (minimum image) and the 3 centre cells
+    (a large particle's window) must be distinct."""
+    box = state.box
+    ncx, ncz, _, winx, winz = list_grid(state, r_fluid, shell)
+    large = state.species == INTRUDER
+    r_max = float(state.radii.max())
+    reach = (r_max + r_fluid if large.any() else 2.0 * r_fluid) + shell
+    for axis, length, nc, win, periodic in (("x", box.lx, ncx, winx, box.periodic_x),
+                                            ("z", box.lz, ncz, winz, box.periodic_z)):
+        if not periodic:
+            continue
+        if reach >= 0.5 * length or nc < 3 or (large.any() and 2 * win + 1 > nc):
+            return (f"the periodic box length L{axis} = {length:.4g} is too short for lists "
+                    f"of reach {reach:.4g} (shell {shell:g}); it needs L{axis} > 2 x reach")
+    return ""
 
 
 # ----------------------------------------------------------------------------- cell grid
@@ -249,7 +330,7 @@ def engine_params(cfg: Config, der: Derived, box, n_large: int) -> Params:
         kick_range=float(cfg.driving.kick_range), force_interval=float(der.force_interval),
         exact_force_x=exact_fx, exact_force_z=0.0,
         pressed_interval=float(der.pressed_interval) if exact_fx != 0.0 else math.inf,
-        prefetch=0)
+        shell=float(der.neighbour_shell), prefetch=0)
 
 
 def with_prefetch(params, world: World, started: bool = False):
@@ -260,7 +341,8 @@ def with_prefetch(params, world: World, started: bool = False):
 
 
 def new_world(positions, velocities, radii, masses, ncells: int, large, inv_masses=None,
-              species=None, image=None, kickable=None, force=None) -> World:
+              species=None, image=None, kickable=None, force=None,
+              list_capacity: int = 0) -> World:
     """The kernels' arrays for N particles, cache-line aligned, with no event scheduled yet.
 
     positions [R_s] and velocities [R_s/time] (N, 2) at clock 0; radii [R_s]; masses [m_s];
@@ -268,7 +350,7 @@ def new_world(positions, velocities, radii, masses, ncells: int, large, inv_mass
     (kernels.engine.start); ``large`` (N,) bool: kept out of the cell lists (the intruder);
     ``inv_masses`` [1/m_s] default 1/masses (0 pins a particle); ``species``, ``image``
     default 0; ``kickable`` default False; ``force`` (N, 2) [m_s R_s/time^2] default none
-    (a (1, 2) zero array)."""
+    (a (1, 2) zero array); ``list_capacity``: entries per neighbour list (0: cell lists)."""
     n = len(radii)
     large = np.asarray(large, dtype=bool)
     pf = L.rows(n, L.NF, np.float64)
@@ -295,7 +377,9 @@ def new_world(positions, velocities, radii, masses, ncells: int, large, inv_mass
         large_ids=np.flatnonzero(large).astype(np.int64),
         force=np.zeros((1, 2)) if force is None else force,
         counters=np.zeros(L.N_COUNTERS, dtype=np.int64), accum=np.zeros(L.N_ACCUMULATORS),
-        pairs=np.zeros((L.N_SPECIES, L.N_SPECIES), dtype=np.int64))
+        pairs=np.zeros((L.N_SPECIES, L.N_SPECIES), dtype=np.int64),
+        nb=L.rows(n, list_capacity, L.WORLD_DTYPES["nb"], fill=-1),
+        pif=pi.view(np.float32))
 
 
 def build_engine(cfg: Config, der: Derived, state: State, rng) -> tuple[World, Params]:
@@ -314,7 +398,8 @@ def build_engine(cfg: Config, der: Derived, state: State, rng) -> tuple[World, P
     prm = engine_params(cfg, der, state.box, int(large.sum()))
     w = new_world(state.positions, state.velocities, state.radii, state.masses,
                   der.ncx * der.ncz, large, species=state.species, image=state.image,
-                  kickable=kickable, force=force)
+                  kickable=kickable, force=force,
+                  list_capacity=LIST_CAPACITY if prm.shell else 0)
     if prm.kick_mode:
         k = np.flatnonzero(kickable)
         w.pe[k, L.KICK_T] = prm.kick_mean_interval * rng.standard_exponential(len(k))

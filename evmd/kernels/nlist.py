@@ -1,0 +1,305 @@
+"""Neighbour lists with a shell (Smallenburg's "Single" EDMD; the referee
+../shared/anchors/harddisks): the engine's neighbour search at high packing fractions
+(run.neighbour_search, model/setup.py), on scheduler.py's one event loop with the engine's
+dynamics (free flight with friction, collisions, kicks, force kicks; engine.py). Not with
+pair kicks or the exact force, which stay on the cells.
+
+* each disk i has a centre c_i (its position when its list was built, rounded to float32
+  and stored in pi's columns NB_CX, NB_CZ, read through the float32 view World.pif) and
+  stays within delta = shell/2 of it; its list (``nb[i, :pi[i, NB_COUNT]]``) holds every j
+  whose circle of radius R_j + delta around c_j overlaps the circle of radius R_i + delta
+  around c_i, i.e. |c_i - c_j| < R_i + R_j + shell. Lists are symmetric. Two disks not in
+  each other's lists cannot touch before one of them leaves its circle;
+* leaving the circle is a list-expiry event, kept in the crossing slot CROSS_S (counted as
+  ``list_expiries``): the disk drops out of its old neighbours' lists, its position is
+  wrapped into the box, its centre set to it, and its new list found through a linked-cell
+  grid of the centres (cells at least 2 R_max + shell wide; its links in pi: NB_NXT, PRV and
+  CELL), then it is predicted;
+* a prediction scans the list (dynamics.pair_ds: the early-exit pair test) and stores the
+  expiry time; there are no cell-crossing events;
+* large particles (the intruder) are in no list and not in the centre grid: every
+  prediction tests them (cells.scan_large), and theirs scans the centre cells within
+  Params.winx/winz of their own centre (every disk that can reach them before one of the
+  two leaves its circle, R_0 + R_max + shell), re-centred at their own expiry;
+* a full list (capacity nb.shape[1]) sets counters[C_LIST_FULL]; the loop halts before the
+  next event (ST_LIST_FULL) and EventLoop synchronises, makes the shell 10% smaller and
+  starts again (``restart_smaller``).
+
+Invariant as in engine.py: a pair with unchanged paths has its first contact, or an earlier
+event of one of its members, stored in the slot of the member predicted last. A pair outside
+each other's lists cannot touch before the earlier of the two expiries, and each expiry scans
+the new list (which holds the pair if they can touch before the next expiry).
+"""
+
+import math
+
+import numpy as np
+
+from . import calendar, engine, scheduler
+from .boundaries import minimum_image
+from .cells import (
+    block_of, cell_range, coord_to_cell, insert, remove, scan_block, scan_large, wrap,
+)
+from .dynamics import event_s, pair_ds, stream, t_of_s, wall_contact_ds
+from .layout import (
+    C_LIST_EXPIRIES, C_LIST_FULL, C_LIST_SHRINKS, CELL, CROSS_S, IMAGE_X, IMAGE_Z, LARGE,
+    NB_COUNT, NB_CX, NB_CZ, NB_NXT, NB_R, NO_PARTNER, RADIUS, ST_HALT, UX, UZ, WALL_XHI,
+    WALL_XLO, WALL_ZHI, WALL_ZLO, X, Z,
+)
+from ._jit import kernel
+
+INF = np.inf
+
+ST_LIST_FULL = ST_HALT  # a list is full: advance stops with this status (restart_smaller)
+SLACK = 1e-6     # [R_s] added to the list distance: float32 radii and centres, round-off
+SHRINK = 0.9     # the shell after a full list, relative to the one before
+
+
+@kernel(inline=True)
+def _expiry_ds(dx, dz, ux, uz, delta):
+    """Rescaled time until a disk at (dx, dz) from its centre, scaled velocity (ux, uz),
+    reaches distance delta (0 if it is already there; inf at rest). The stable root."""
+    a = ux * ux + uz * uz
+    if a == 0.0:
+        return INF
+    c = dx * dx + dz * dz - delta * delta
+    if c >= 0.0:
+        return 0.0
+    b = dx * ux + dz * uz
+    disc = b * b - a * c
+    if b > 0.0:
+        return c / (-b - math.sqrt(disc))
+    return (math.sqrt(disc) - b) / a
+
+
+@kernel(inline=True)
+def _scan_window(pf, pi, head, prm, i, s, best, bestj):
+    """Earliest contact of large particle i (in no list and not in the centre grid) with the
+    disks whose centres lie in the centre cells within prm.winx/winz of its own centre's."""
+    xlo, xhi, xw, zlo, zhi, zw = block_of(pi, prm, i)
+    return scan_block(pf, pi, head, pi, NB_NXT, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, best,
+                      bestj, pair_ds)
+
+
+@kernel
+def predict(pf, pe, pi, pif, nb, cal, head, link, large_ids, prm, i, s):
+    """All events of particle i (streamed to s): walls, its earliest contact with the disks
+    of its list (a large particle: of its window, _scan_window) and with the large particles,
+    and its list expiry."""
+    if prm.prefetch >= 1:
+        calendar.prefetch_path(cal, i, 6)  # climbed at the end, by scheduler.set_key
+    best = INF
+    bestj = NO_PARTNER
+    x = pf[i, X]
+    z = pf[i, Z]
+    ux = pf[i, UX]
+    uz = pf[i, UZ]
+    r = pf[i, RADIUS]
+    if not prm.periodic_x:  # walls as engine.predict
+        ds = wall_contact_ds(x, ux, r, prm.lx)
+        if ds < best:
+            best = ds
+            bestj = WALL_XLO if ux < 0.0 else WALL_XHI
+    if not prm.periodic_z:
+        ds = wall_contact_ds(z, uz, r, prm.lz)
+        if ds < best:
+            best = ds
+            bestj = WALL_ZLO if uz < 0.0 else WALL_ZHI
+    if pi[i, LARGE] != 0:
+        best, bestj = _scan_window(pf, pi, head, prm, i, s, best, bestj)
+    else:
+        for k in range(pi[i, NB_COUNT]):
+            j = nb[i, k]
+            d = pair_ds(pf, prm, j, s, x, z, ux, uz, r, best)
+            if d < best:
+                best = d
+                bestj = j
+    # large particles are in no list: every prediction tests them
+    best, bestj = scan_large(pf, large_ids, prm, i, s, best, bestj, pair_ds)
+    scheduler.store_collision(pe, pi, link, i, event_s(s, best, prm.gamma), bestj)
+    ds = _expiry_ds(x - pif[i, NB_CX], z - pif[i, NB_CZ], ux, uz, 0.5 * prm.shell)
+    pe[i, CROSS_S] = event_s(s, ds, prm.gamma)
+    scheduler.set_key(pe, cal, i)
+
+
+@kernel(inline=True)
+def _centre_cell(pif, prm, i):
+    cx = coord_to_cell(pif[i, NB_CX], prm.wx, prm.ncx)
+    cz = coord_to_cell(pif[i, NB_CZ], prm.wz, prm.ncz)
+    return cx + prm.ncx * cz
+
+
+@kernel(inline=True)
+def _wrap_axis(pf, pi, i, col, image, length):
+    if pf[i, col] >= length:
+        pf[i, col] -= length
+        pi[i, image] += 1
+    elif pf[i, col] < 0.0:
+        pf[i, col] += length
+        pi[i, image] -= 1
+
+
+@kernel(inline=True)
+def _set_centre(pf, pi, pif, prm, i):
+    """Wrap disk i's position into the box (periodic axes, image counters kept) and make it
+    the centre of its list (rounded to float32: the stored value is the centre)."""
+    if prm.periodic_x:
+        _wrap_axis(pf, pi, i, X, IMAGE_X, prm.lx)
+    if prm.periodic_z:
+        _wrap_axis(pf, pi, i, Z, IMAGE_Z, prm.lz)
+    pif[i, NB_CX] = pf[i, X]
+    pif[i, NB_CZ] = pf[i, Z]
+
+
+@kernel(inline=True)
+def _add_pairs(pi, pif, nb, head, prm, i, only_higher):
+    """Append to i's list (and i to theirs) every disk of the 3 x 3 centre cells around i's
+    whose centre lies within R_i + R_j + shell of c_i (only j > i if only_higher: the start,
+    where every pair is met from its lower member). False if a list would overflow."""
+    cap = nb.shape[1]
+    c = pi[i, CELL]
+    xlo, xhi, xw = cell_range(c % prm.ncx, 1, prm.ncx, prm.periodic_x)
+    zlo, zhi, zw = cell_range(c // prm.ncx, 1, prm.ncz, prm.periodic_z)
+    cix = np.float64(pif[i, NB_CX])
+    ciz = np.float64(pif[i, NB_CZ])
+    ri = np.float64(pif[i, NB_R]) + prm.shell + SLACK
+    for kz in range(zlo, zhi + 1):
+        cz = wrap(kz, prm.ncz) if zw else kz
+        for kx in range(xlo, xhi + 1):
+            cx = wrap(kx, prm.ncx) if xw else kx
+            j = head[cx + prm.ncx * cz]
+            while j >= 0:
+                if j != i and (j > i or not only_higher):
+                    dx = minimum_image(cix - pif[j, NB_CX], prm.lx, prm.periodic_x)
+                    dz = minimum_image(ciz - pif[j, NB_CZ], prm.lz, prm.periodic_z)
+                    rc = ri + pif[j, NB_R]
+                    if dx * dx + dz * dz < rc * rc:
+                        ni = pi[i, NB_COUNT]
+                        nj = pi[j, NB_COUNT]
+                        if ni >= cap or nj >= cap:
+                            return False
+                        nb[i, ni] = j
+                        pi[i, NB_COUNT] = ni + 1
+                        nb[j, nj] = i
+                        pi[j, NB_COUNT] = nj + 1
+                j = pi[j, NB_NXT]
+    return True
+
+
+@kernel
+def rebuild(pf, pi, pif, nb, head, prm, i):
+    """Disk i (streamed) has reached the edge of its circle: drop it from its neighbours'
+    lists, re-centre it, move it in the centre grid, and find its new list. False on
+    overflow."""
+    for k in range(pi[i, NB_COUNT]):
+        j = nb[i, k]
+        m = pi[j, NB_COUNT] - 1
+        for q in range(m + 1):
+            if nb[j, q] == i:
+                nb[j, q] = nb[j, m]
+                break
+        pi[j, NB_COUNT] = m
+    pi[i, NB_COUNT] = 0
+    _set_centre(pf, pi, pif, prm, i)
+    c = _centre_cell(pif, prm, i)
+    if c != pi[i, CELL]:
+        remove(pi, head, pi, NB_NXT, i)
+        insert(pi, head, pi, NB_NXT, i, c)
+    return _add_pairs(pi, pif, nb, head, prm, i, False)
+
+
+# ----------------------------------------------------------------------------- on the scheduler
+# The engine's handlers (engine.py) with the lists' prediction and the expiry in place of the
+# cell crossing.
+@kernel(inline=True)
+def _predict_w(w, prm, i, s):
+    predict(w.pf, w.pe, w.pi, w.pif, w.nb, w.cal, w.head, w.link, w.large_ids, prm, i, s)
+
+
+@kernel(inline=True)
+def _expiry(w, prm, i, s):
+    """The list expiry (CROSS_S): rebuild i's list and predict it; a full list sets
+    counters[C_LIST_FULL], on which the loop halts before the next event."""
+    stream(w.pf, i, s)
+    w.counters[C_LIST_EXPIRIES] += 1
+    if w.pi[i, LARGE] != 0:  # in no list: a new centre for its window
+        _set_centre(w.pf, w.pi, w.pif, prm, i)
+        w.pi[i, CELL] = _centre_cell(w.pif, prm, i)
+    elif not rebuild(w.pf, w.pi, w.pif, w.nb, w.head, prm, i):
+        w.counters[C_LIST_FULL] = 1
+    _predict_w(w, prm, i, s)
+
+
+@kernel(inline=True)
+def _list_full(w, limit):
+    return w.counters[C_LIST_FULL] != 0
+
+
+@kernel(inline=True)
+def _build_lists(w, prm):
+    """Centres at the positions (wrapped), the centre grid and every list built; a full list
+    sets counters[C_LIST_FULL]."""
+    pf, pi, pif, head = w.pf, w.pi, w.pif, w.head
+    n = pf.shape[0]
+    head[:] = -1
+    w.counters[C_LIST_FULL] = 0
+    for i in range(n):
+        _set_centre(pf, pi, pif, prm, i)
+        pif[i, NB_R] = pf[i, RADIUS]
+        pi[i, NB_COUNT] = 0
+        if pi[i, LARGE] == 0:
+            insert(pi, head, pi, NB_NXT, i, _centre_cell(pif, prm, i))
+        else:  # large particles: in no list and not in the grid; CELL for their window
+            pi[i, CELL] = _centre_cell(pif, prm, i)
+    for i in range(n):
+        if pi[i, LARGE] == 0 and not _add_pairs(pi, pif, w.nb, head, prm, i, True):
+            w.counters[C_LIST_FULL] = 1
+            break
+
+
+@kernel(inline=True)
+def _real_time(prm, s):
+    return t_of_s(s, prm.gamma)
+
+
+@kernel(inline=True)
+def _dynamics():
+    return scheduler.Dynamics(_predict_w, engine._move_w, engine._pair_collision_w,
+                              engine._wall_collision_w, _expiry, engine._system_event,
+                              _real_time, _list_full, engine._clear)
+
+
+@kernel
+def advance(w, prm, rng, s_end, max_events, watch_events, max_event_rate):
+    """engine.advance on the lists. Returns (status, s_reached, events_done); ST_LIST_FULL
+    when a list is full: nothing at s_reached is processed yet (restart_smaller)."""
+    return scheduler.advance(w, prm, _dynamics(), rng, s_end, max_events, watch_events,
+                             max_event_rate, 0.0)
+
+
+@kernel
+def start(w, prm):
+    """Lists built and every event predicted (scheduler.start); if a list is full,
+    counters[C_LIST_FULL] is 1 and nothing is predicted (restart_smaller)."""
+    _build_lists(w, prm)
+    if w.counters[C_LIST_FULL] == 0:
+        scheduler.start(w, prm, _dynamics())
+
+
+def restart_smaller(w, prm, s=None):
+    """After a full list: synchronise at s (if given; engine.rebase), then start with a
+    shell SHRINK times smaller until every list fits. Returns the new Params."""
+    if s is not None:
+        engine.rebase(w, prm, s)
+    while True:
+        prm = prm._replace(shell=SHRINK * prm.shell)
+        w.counters[C_LIST_SHRINKS] += 1
+        start(w, prm)
+        if w.counters[C_LIST_FULL] == 0:
+            return prm
+
+
+def loop_kernels(prm):
+    """(start, advance) of the engine for prm's neighbour search: the cell lists'
+    (engine.py) or the neighbour lists' (this module), by Params.shell."""
+    return (start, advance) if prm.shell > 0.0 else (engine.start, engine.advance)
