@@ -231,6 +231,11 @@ def _expiry(w, prm, i, s):
 
 
 @kernel(inline=True)
+def _move_w(w, prm, i, s):
+    stream(w.pf, i, s)  # straight paths: no exact force on the lists
+
+
+@kernel(inline=True)
 def _list_full(w, limit):
     return w.counters[C_LIST_FULL] != 0
 
@@ -264,7 +269,7 @@ def _real_time(prm, s):
 
 @kernel(inline=True)
 def _dynamics():
-    return scheduler.Dynamics(_predict_w, engine._move_w, engine._pair_collision_w,
+    return scheduler.Dynamics(_predict_w, _move_w, engine._pair_collision_w,
                               engine._wall_collision_w, _expiry, engine._system_event,
                               _real_time, _list_full, engine._clear)
 
