@@ -156,7 +156,7 @@ def auto_shell(eta: float) -> float:
     """The lists' shell [R_s] of run.neighbour_shell = "auto": the fastest measured, 1.2 at
     eta = 0.8 and 1.6 at 0.7 (docs/performance.md), continued linearly and kept in [1.2,
     2.0]."""
-    return float(min(2.0, max(1.2, 1.2 + 4.0 * (0.8 - eta))))
+    return round(min(2.0, max(1.2, 1.2 + 4.0 * (0.8 - eta))), 3)
 
 
 def neighbour_shell(cfg: Config, state: State, kind: str, eta: float, r_fluid: float) -> float:
@@ -396,9 +396,10 @@ def build_engine(cfg: Config, der: Derived, state: State, rng) -> tuple[World, P
         if not cfg.driving.kick_intruder:
             kickable[large] = False
     prm = engine_params(cfg, der, state.box, int(large.sum()))
+    # the force array only where something is pulled by force kicks (16 bytes per disk)
     w = new_world(state.positions, state.velocities, state.radii, state.masses,
                   der.ncx * der.ncz, large, species=state.species, image=state.image,
-                  kickable=kickable, force=force,
+                  kickable=kickable, force=force if np.any(force) else None,
                   list_capacity=LIST_CAPACITY if prm.shell else 0)
     if prm.kick_mode:
         k = np.flatnonzero(kickable)
