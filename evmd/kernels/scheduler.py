@@ -164,6 +164,8 @@ def advance(w, prm, dyn, rng, s_end, max_events, watch_events, max_event_rate, h
         i, s = calendar.top(cal)
         if prm.prefetch >= 1:
             prefetch_disk(pf, pe, pi, i)
+            if w.nb.shape[1]:
+                prefetch_row(w.nb, i)
             prefetch_next_disk(pf, pe, pi, cal, i, skip)
         if not (s < s_end):
             if math.isnan(s):
@@ -193,6 +195,8 @@ def advance(w, prm, dyn, rng, s_end, max_events, watch_events, max_event_rate, h
                     prefetch_row(pf, j)
                     prefetch_row(pe, j)
                     prefetch_row(pi, j)
+                    if w.nb.shape[1]:
+                        prefetch_row(w.nb, j)
                 if link[j, COUNT] != pi[i, PCOUNT]:
                     counters[C_STALE] += 1
                     dyn.move(w, prm, i, s)
