@@ -49,19 +49,19 @@ def _run_tree(cal, n, delay, partner, out, hint):
 
 
 @kernel
-def _run_blocks(node, key, heads, meta, fmeta, n, delay, partner, out, hint):
+def _run_blocks(c, n, delay, partner, out, hint):
     acc = 0.0
     for k in range(delay.shape[0]):
-        i, t = blocks.top(node, key, heads, meta, fmeta)
+        i, t = blocks.top(c)
         if k < out.shape[0]:
             out[k, 0] = i
             out[k, 1] = t
         j = (i + partner[k]) % n if partner[k] >= 0 else -1
         if hint:
-            acc += blocks.runner_up(node, key, heads, meta, i, j, 1)
-        blocks.update(node, key, heads, meta, fmeta, i, t + delay[k, 0])
+            acc += blocks.runner_up(c, i, j, 1)
+        blocks.update(c, i, t + delay[k, 0])
         if j >= 0:
-            blocks.update(node, key, heads, meta, fmeta, j, t + delay[k, 1])
+            blocks.update(c, j, t + delay[k, 1])
         acc += t
     return acc
 
@@ -87,13 +87,12 @@ def run_tree(keys0, delay, partner, out, hint):
 
 def run_blocks(keys0, delay, partner, out, hint, per_block, horizon):
     n = len(keys0)
-    arr = blocks.new(n)
-    node, key, heads, meta, fmeta = arr
-    key[:n] = keys0
-    blocks.rebuild(node, key, heads, meta, fmeta, n, per_block, horizon)
+    c = blocks.new(n)
+    blocks.keys(c)[:] = keys0
+    blocks.rebuild(c, per_block, horizon)
     t0 = time.process_time()
-    _run_blocks(node, key, heads, meta, fmeta, n, delay, partner, out, hint)
-    return time.process_time() - t0, blocks.nbytes(arr)
+    _run_blocks(c, n, delay, partner, out, hint)
+    return time.process_time() - t0, c.nbytes
 
 
 def compare(n, events, per_block, horizon, repeat, hint):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from evmd import Box, Config, Simulation, State
-from evmd.kernels import engine
+from evmd.kernels import blocks, engine
 from evmd.kernels import layout as L
 from evmd.kernels.dynamics import s_of_t, t_of_s
 
@@ -55,7 +55,7 @@ class KernelStepper:
     def next_physical(self, max_steps=100_000):
         w, prm = self.sim.w, self.sim.prm
         for _ in range(max_steps):
-            i, s = int(w.cal[3]), float(w.cal[2])
+            i, s = blocks.peek(w.cal)
             if not s < self.s_end:
                 engine.rebase(w, prm, self.s_end)
                 self.t_epoch += self.epoch

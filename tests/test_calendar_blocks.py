@@ -29,34 +29,33 @@ class Pair:
             calendar.set_leaf(self.cal, i, keys[i])
         calendar.build(self.cal, n)
         self.b = blocks.new(n, capacity)
-        self.b[1][:n] = keys
-        blocks.rebuild(*self.b, n, per_block, horizon)
+        blocks.keys(self.b)[:] = keys
+        blocks.rebuild(self.b, per_block, horizon)
         self.keys = np.array(keys, dtype=float)
 
     def update(self, i, k):
         self.keys[i] = k
         calendar.update(self.cal, i, k)
-        blocks.update(*self.b, i, k)
+        blocks.update(self.b, i, k)
 
     def rebuild(self, shift):
         self.keys = self.keys - shift
         for i in range(self.n):
             calendar.set_leaf(self.cal, i, self.keys[i])
         calendar.build(self.cal, self.n)
-        self.b[1][:self.n] = self.keys
-        blocks.rebuild(*self.b, self.n, self.per_block, self.horizon)
+        blocks.keys(self.b)[:] = self.keys
+        blocks.rebuild(self.b, self.per_block, self.horizon)
 
     def check_top(self, exclude):
-        i, t = blocks.top(*self.b)
+        i, t = blocks.peek(self.b)
         ti, tt = calendar.top(self.cal)
         order = _naive_order(self.keys)
         if len(order) == 0:
             assert (i, t) == (-1, np.inf) and tt == np.inf
             return -1, np.inf
         assert (i, t) == (ti, tt) == (order[0], self.keys[order[0]])
-        node, key, heads, meta, fmeta = self.b
         rest = [j for j in order[1:] if j != exclude]
-        second = blocks.runner_up(node, key, heads, meta, i, exclude, 1 << 40)
+        second = blocks.runner_up_exact(self.b, i, exclude)
         assert second == (rest[0] if rest else -1)
         return i, t
 
@@ -102,3 +101,29 @@ def test_engine_pattern_pops_as_the_tree(n):
                         t + np.round(rng.exponential(1.0) / q) * q)
         if step % 5000 == 4999:
             pair.rebuild(t)
+
+
+def test_start_path_clear_updates_rebuild():
+    """The engine's start: clear, one update per particle (filed in the overflow until the
+    rebuild), then a rebuild; and the rebase: keys set without filing, then a rebuild."""
+    n = 300
+    rng = np.random.default_rng(3)
+    keys = np.round(rng.exponential(1.0, n) * 8) / 8
+    pair = Pair(np.full(n, np.inf), blocks.PER_BLOCK, blocks.HORIZON)
+    blocks.clear(pair.b)
+    for i in range(n):
+        pair.update(i, keys[i])
+    assert pair.b[blocks.NFIN] == n
+    blocks.rebuild(pair.b, blocks.PER_BLOCK, blocks.HORIZON)
+    for step in range(3 * n):
+        i, t = pair.check_top(-1)
+        pair.update(i, t + np.round(rng.exponential(1.0) * 8) / 8)
+    for i in range(n):
+        pair.keys[i] -= t
+        blocks.set_key_only(pair.b, i, pair.keys[i])
+        calendar.set_leaf(pair.cal, i, pair.keys[i])
+    calendar.build(pair.cal, n)
+    blocks.rebuild(pair.b, blocks.PER_BLOCK, blocks.HORIZON)
+    for step in range(3 * n):
+        i, t = pair.check_top(int(rng.integers(n)))
+        pair.update(i, t + np.round(rng.exponential(1.0) * 8) / 8)

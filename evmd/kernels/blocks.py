@@ -19,303 +19,434 @@ block was when a key was filed). With ``cur`` the current block:
 block (its list goes into the tree). An update is a removal and an insertion, O(1) for the
 lists and O(depth) in the tree, which holds about one block's events.
 
-Arrays (all flat numpy, no jitclass): ``node`` (N+1, 4) int32 rows [LEFT, RIGHT, PARENT,
-WHERE] (a list uses LEFT/RIGHT as previous/next; row N is the tree's sentinel, whose RIGHT
-is the root), ``key`` (N+1,) float64, ``heads`` (capacity+1,) int32, ``meta`` int64
-[CUR, NB, NFIN] and ``fmeta`` float64 [T0, INV_W]. WHERE is TREE, NONE, a ring slot
+The calendar is one flat float64 array ``cal`` (World.cal; no jitclass, and one array to
+pass to a kernel, as the tournament tree was: a tuple of arrays passed to a kernel that is
+not inlined goes on the stack member by member, measured as a loss): a header
+[N, T0, INV_W, CUR, NB, NFIN, CAP, LO, NOVF] (counters as exact floats; NOVF the keys in
+the overflow), the keys at
+cal[KEYS + i] (i = N: the tree's sentinel, -inf), and from cal[LO] on an int32 view ``lk``
+(``_links``) with a 16-byte row [LEFT, RIGHT, PARENT, WHERE] per particle at lk[4 i]
+(a list uses LEFT/RIGHT as previous/next; row N is the sentinel, whose RIGHT is the root)
+and after them the CAP + 1 heads (lk[4 (N + 1) + b]). WHERE is TREE, NONE, a ring slot
 0..nb-1 or nb (the overflow).
 
-Block width (``rebuild``): the event rate is estimated from the keys themselves, n_finite
-over the mean of (key - earliest key) (for one event per particle with memoryless delays the
-mean residual time is the mean delay), and w = per_block / rate, so a block holds about
-``per_block`` events; the ring covers ``horizon`` mean delays (nb = horizon n / per_block,
-at most the heads' capacity).
+Block width (``rebuild``): the pop rate right after the rebuild is the density of keys
+just above the earliest one, estimated from the lower quartile q of (key - earliest key)
+(found by bisection, no allocation): rate = (n_finite / 4) / q, and w = per_block / rate,
+so a block holds about ``per_block`` events. (The mean of the keys would do for memoryless
+delays but is dominated by the few disks with far crossings: in the engine at N = 2000,
+eta 0.8 the mean residual is 4x the median.) The ring covers ``horizon`` n / rate
+(nb = horizon n / per_block, at most CAP = N/2 + 1 heads); later keys wait in the overflow.
 """
 
 import math
 
 import numpy as np
 
-from ._jit import kernel
+from ._jit import kernel, prefetch_row
 
 LEFT, RIGHT, PARENT, WHERE = 0, 1, 2, 3
 TREE, NONE = -1, -2
-CUR, NB, NFIN = 0, 1, 2
-T0, INV_W = 0, 1
+N_, T0, INV_W, CUR, NB, NFIN, CAP, LO, NOVF = 0, 1, 2, 3, 4, 5, 6, 7, 8  # header of cal
+KEYS = 10
+DEFER = -float(1 << 62)  # CUR before the first rebuild: every key goes to the overflow, O(1)
 PER_BLOCK = 8.0   # mean events per block (bench_blocks.py: 4-16 within 10%)
 HORIZON = 4.0     # ring span, in mean delays
 
 
-def new(n, capacity=None):
-    """Empty calendar arrays (node, key, heads, meta, fmeta) for n particles; ``capacity``
-    ring slots at most (default n // 2 + 1, 2 bytes per particle)."""
+def size(n, capacity=None):
+    """(length of cal, capacity, LO) for n particles."""
     if capacity is None:
         capacity = n // 2 + 1
-    node = np.full((n + 1, 4), -1, np.int32)
-    node[:, WHERE] = NONE
-    key = np.full(n + 1, np.inf)
-    key[n] = -np.inf
-    heads = np.full(capacity + 1, -1, np.int32)
-    meta = np.zeros(3, np.int64)
-    meta[NB] = 1
-    fmeta = np.array([0.0, 1.0])
-    return node, key, heads, meta, fmeta
+    lo = KEYS + n + 1
+    lo += lo & 1  # 16-byte link rows: none straddles a cache line
+    return lo + (4 * (n + 1) + capacity + 1 + 1) // 2, capacity, lo
 
 
-def nbytes(arrays):
-    return sum(a.nbytes for a in arrays)
+def new(n, capacity=None):
+    """An empty calendar for n particles, with ``capacity`` ring slots at most (default
+    n // 2 + 1: 2 bytes per particle), cache-line aligned."""
+    from .layout import rows
+
+    length, capacity, lo = size(n, capacity)
+    cal = rows(length, 1, np.float64).reshape(-1)
+    cal[:KEYS] = 0.0
+    cal[N_] = n
+    cal[CAP] = capacity
+    cal[LO] = lo
+    clear(cal)
+    return cal
 
 
 @kernel(inline=True)
-def _less(key, a, b):
-    ka = key[a]
-    kb = key[b]
+def _links(cal):
+    return cal[int(cal[LO]):].view(np.int32)
+
+
+@kernel(inline=True)
+def _less(cal, a, b):
+    ka = cal[KEYS + a]
+    kb = cal[KEYS + b]
     return (ka < kb) | ((ka == kb) & (a < b))
 
 
 @kernel(inline=True)
-def _tree_insert(node, key, i):
-    s = node.shape[0] - 1
+def _tree_insert(lk, cal, i):
+    s = int(cal[N_])
     loc = s
-    node[i, LEFT] = -1
-    node[i, RIGHT] = -1
-    node[i, WHERE] = TREE
+    lk[4 * i + LEFT] = -1
+    lk[4 * i + RIGHT] = -1
+    lk[4 * i + WHERE] = TREE
     side = RIGHT  # the sentinel's only child is its right one
-    nxt = node[s, RIGHT]
+    nxt = lk[4 * s + RIGHT]
     while nxt >= 0:
         loc = nxt
-        side = LEFT if _less(key, i, loc) else RIGHT
-        nxt = node[loc, side]
-    node[loc, side] = i
-    node[i, PARENT] = loc
+        side = LEFT if _less(cal, i, loc) else RIGHT
+        nxt = lk[4 * loc + side]
+    lk[4 * loc + side] = i
+    lk[4 * i + PARENT] = loc
 
 
 @kernel(inline=True)
-def _tree_remove(node, i):
-    parent = node[i, PARENT]
-    left = node[i, LEFT]
-    right = node[i, RIGHT]
+def _tree_remove(lk, i):
+    parent = lk[4 * i + PARENT]
+    left = lk[4 * i + LEFT]
+    right = lk[4 * i + RIGHT]
     if left < 0:
         m = right
         if m >= 0:
-            node[m, PARENT] = parent
+            lk[4 * m + PARENT] = parent
     elif right < 0:
         m = left
-        node[m, PARENT] = parent
+        lk[4 * m + PARENT] = parent
     else:  # two children: the successor (leftmost of the right subtree) takes i's place
         m = right
-        while node[m, LEFT] >= 0:
-            m = node[m, LEFT]
-        pm = node[m, PARENT]
+        while lk[4 * m + LEFT] >= 0:
+            m = lk[4 * m + LEFT]
+        pm = lk[4 * m + PARENT]
         if pm != i:
-            r = node[m, RIGHT]
-            node[pm, LEFT] = r
+            r = lk[4 * m + RIGHT]
+            lk[4 * pm + LEFT] = r
             if r >= 0:
-                node[r, PARENT] = pm
-            node[m, RIGHT] = right
-            node[right, PARENT] = m
-        node[m, LEFT] = left
-        node[left, PARENT] = m
-        node[m, PARENT] = parent
-    if node[parent, LEFT] == i:
-        node[parent, LEFT] = m
+                lk[4 * r + PARENT] = pm
+            lk[4 * m + RIGHT] = right
+            lk[4 * right + PARENT] = m
+        lk[4 * m + LEFT] = left
+        lk[4 * left + PARENT] = m
+        lk[4 * m + PARENT] = parent
+    if lk[4 * parent + LEFT] == i:
+        lk[4 * parent + LEFT] = m
     else:
-        node[parent, RIGHT] = m
+        lk[4 * parent + RIGHT] = m
 
 
 @kernel(inline=True)
-def _link(node, heads, i, slot):
-    h = heads[slot]
-    node[i, LEFT] = -1
-    node[i, RIGHT] = h
-    node[i, WHERE] = slot
+def _link(lk, hb, i, slot):
+    h = lk[hb + slot]
+    lk[4 * i + LEFT] = -1
+    lk[4 * i + RIGHT] = h
+    lk[4 * i + WHERE] = slot
     if h >= 0:
-        node[h, LEFT] = i
-    heads[slot] = i
+        lk[4 * h + LEFT] = i
+    lk[hb + slot] = i
 
 
 @kernel(inline=True)
-def _unlink(node, heads, i, slot):
-    p = node[i, LEFT]
-    q = node[i, RIGHT]
+def _unlink(lk, hb, i, slot):
+    p = lk[4 * i + LEFT]
+    q = lk[4 * i + RIGHT]
     if p >= 0:
-        node[p, RIGHT] = q
+        lk[4 * p + RIGHT] = q
     else:
-        heads[slot] = q
+        lk[hb + slot] = q
     if q >= 0:
-        node[q, LEFT] = p
+        lk[4 * q + LEFT] = p
 
 
 @kernel(inline=True)
-def _file(node, key, heads, meta, fmeta, i):
+def _file(lk, cal, i):
     """Put i (finite key, in no structure) where its block says."""
-    k = key[i]
-    x = (k - fmeta[T0]) * fmeta[INV_W]
-    cur = meta[CUR]
-    nb = meta[NB]
-    if not (x >= cur + 1):  # block <= cur (or NaN): the tree
-        _tree_insert(node, key, i)
-    elif x < cur + nb:
-        _link(node, heads, i, int(x) % nb)
+    x = (cal[KEYS + i] - cal[T0]) * cal[INV_W]
+    cur = cal[CUR]
+    nbf = cal[NB]
+    if not (x >= cur + 1.0):  # block <= cur (or NaN): the tree
+        _tree_insert(lk, cal, i)
     else:
-        _link(node, heads, i, nb)
+        nb = int(nbf)
+        hb = 4 * (int(cal[N_]) + 1)
+        if x < cur + nbf:
+            _link(lk, hb, i, int(x) % nb)
+        else:
+            _link(lk, hb, i, nb)
+            cal[NOVF] += 1.0
 
 
 @kernel(inline=True)
-def remove(node, key, heads, meta, i):
-    """Take i out of the calendar (its key stays in ``key``)."""
-    w = node[i, WHERE]
+def _remove(lk, cal, i):
+    w = lk[4 * i + WHERE]
     if w == NONE:
         return
-    meta[NFIN] -= 1
+    cal[NFIN] -= 1.0
     if w == TREE:
-        _tree_remove(node, i)
+        _tree_remove(lk, i)
     else:
-        _unlink(node, heads, i, w)
-    node[i, WHERE] = NONE
+        _unlink(lk, 4 * (int(cal[N_]) + 1), i, w)
+        if w == int(cal[NB]):
+            cal[NOVF] -= 1.0
+    lk[4 * i + WHERE] = NONE
 
 
 @kernel(inline=True)
-def update(node, key, heads, meta, fmeta, i, k):
+def update(cal, i, k):
     """Give particle i the key k (+inf: nothing scheduled)."""
-    remove(node, key, heads, meta, i)
-    key[i] = k
+    lk = _links(cal)
+    _remove(lk, cal, i)
+    cal[KEYS + i] = k
     if k != np.inf:
-        meta[NFIN] += 1
-        _file(node, key, heads, meta, fmeta, i)
+        cal[NFIN] += 1.0
+        _file(lk, cal, i)
 
 
 @kernel
-def _next_block(node, key, heads, meta, fmeta):
+def _next_block(cal):
     """Move on to the next block: file the overflow again when the ring turns, then put the
     block's list into the tree."""
-    cur = meta[CUR] + 1
-    meta[CUR] = cur
-    nb = meta[NB]
-    if cur % nb == 0:
-        i = heads[nb]
-        heads[nb] = -1
+    lk = _links(cal)
+    cur = cal[CUR] + 1.0
+    cal[CUR] = cur
+    nb = int(cal[NB])
+    hb = 4 * (int(cal[N_]) + 1)
+    c = int(cur)
+    if c % nb == 0:
+        i = lk[hb + nb]
+        lk[hb + nb] = -1
+        cal[NOVF] = 0.0
         while i >= 0:
-            nxt = node[i, RIGHT]
-            _file(node, key, heads, meta, fmeta, i)
+            nxt = lk[4 * i + RIGHT]
+            _file(lk, cal, i)
             i = nxt
-    slot = cur % nb
-    i = heads[slot]
-    heads[slot] = -1
+    slot = c % nb
+    i = lk[hb + slot]
+    lk[hb + slot] = -1
     while i >= 0:
-        nxt = node[i, RIGHT]
-        _tree_insert(node, key, i)
+        nxt = lk[4 * i + RIGHT]
+        _tree_insert(lk, cal, i)
         i = nxt
 
 
+@kernel
+def _skip_to_overflow(cal):
+    """With the tree and the ring empty, set CUR to just before the turn of the ring that
+    brings the earliest overflow key in (so that top does not walk empty blocks one by one);
+    if that block is beyond exact float counting, rebuild."""
+    lk = _links(cal)
+    nb = int(cal[NB])
+    hb = 4 * (int(cal[N_]) + 1)
+    xmin = np.inf
+    i = lk[hb + nb]
+    while i >= 0:
+        xmin = min(xmin, (cal[KEYS + i] - cal[T0]) * cal[INV_W])
+        i = lk[4 * i + RIGHT]
+    if not (xmin < 2.0 ** 52):
+        rebuild(cal, PER_BLOCK, HORIZON)
+        cal[CUR] = -1.0  # _next_block moves to block 0, the earliest key's
+        return
+    c = math.floor(xmin / nb) * nb - 1.0
+    if c > cal[CUR]:
+        cal[CUR] = c
+
+
 @kernel(inline=True)
-def top(node, key, heads, meta, fmeta):
+def top(cal):
     """(index, key) of the earliest event; (-1, inf) if nothing is scheduled."""
-    s = node.shape[0] - 1
-    r = node[s, RIGHT]
+    lk = _links(cal)
+    s = int(cal[N_])
+    r = lk[4 * s + RIGHT]
     while r < 0:
-        if meta[NFIN] == 0:
+        if cal[NFIN] == 0.0:
             return -1, np.inf
-        _next_block(node, key, heads, meta, fmeta)
-        r = node[s, RIGHT]
-    nxt = node[r, LEFT]
+        if cal[NFIN] == cal[NOVF]:
+            _skip_to_overflow(cal)
+        _next_block(cal)
+        r = lk[4 * s + RIGHT]
+    nxt = lk[4 * r + LEFT]
     while nxt >= 0:
         r = nxt
-        nxt = node[r, LEFT]
-    return r, key[r]
+        nxt = lk[4 * r + LEFT]
+    return r, cal[KEYS + r]
 
 
 @kernel(inline=True)
-def _successor(node, x):
-    """The tree node after x, or -1."""
-    r = node[x, RIGHT]
+def _successor(lk, s, x):
+    """The tree node after x, or -1 (s: the sentinel)."""
+    r = lk[4 * x + RIGHT]
     if r >= 0:
-        nxt = node[r, LEFT]
+        nxt = lk[4 * r + LEFT]
         while nxt >= 0:
             r = nxt
-            nxt = node[r, LEFT]
+            nxt = lk[4 * r + LEFT]
         return r
-    s = node.shape[0] - 1
-    p = node[x, PARENT]
-    while p != s and node[p, RIGHT] == x:
+    p = lk[4 * x + PARENT]
+    while p != s and lk[4 * p + RIGHT] == x:
         x = p
-        p = node[x, PARENT]
+        p = lk[4 * x + PARENT]
     return -1 if p == s else p
 
 
 @kernel(inline=True)
-def runner_up(node, key, heads, meta, i, exclude, lists):
+def _list_min(lk, cal, j, exclude, best):
+    while j >= 0:
+        if j != exclude and (best < 0 or _less(cal, j, best)):
+            best = j
+        j = lk[4 * j + RIGHT]
+    return best
+
+
+@kernel(inline=True)
+def runner_up(cal, i, exclude, lists):
     """The particle of the earliest event other than i (the earliest, just returned by
     ``top``) and ``exclude``; -1 if none. In the tree first; if the tree has no other node
     and ``lists`` > 0, the earliest of the next non-empty block among the next ``lists``
     (with lists >= nb also the overflow, which may hold keys of the ring's later blocks:
     then exact)."""
-    x = _successor(node, i)
+    if i < 0:
+        return -1
+    lk = _links(cal)
+    s = int(cal[N_])
+    x = _successor(lk, s, i)
     if x == exclude and x >= 0:
-        x = _successor(node, x)
+        x = _successor(lk, s, x)
     if x >= 0 or lists <= 0:
         return x
-    nb = meta[NB]
-    cur = meta[CUR]
+    nb = int(cal[NB])
+    cur = int(cal[CUR])
+    hb = 4 * (s + 1)
     best = -1
     for d in range(1, min(lists, nb - 1) + 1):
-        j = heads[(cur + d) % nb]
-        while j >= 0:
-            if j != exclude and (best < 0 or _less(key, j, best)):
-                best = j
-            j = node[j, RIGHT]
+        best = _list_min(lk, cal, lk[hb + (cur + d) % nb], exclude, best)
         if best >= 0:
             break
     if lists >= nb:  # the overflow may hold keys of the ring's later blocks
-        j = heads[nb]
-        while j >= 0:
-            if j != exclude and (best < 0 or _less(key, j, best)):
-                best = j
-            j = node[j, RIGHT]
+        best = _list_min(lk, cal, lk[hb + nb], exclude, best)
     return best
 
 
 @kernel
-def rebuild(node, key, heads, meta, fmeta, n, per_block, horizon):
-    """File every particle anew from key[0:n] (after all keys changed, e.g. an epoch rebase):
-    origin at the earliest key, block width and ring length from the keys (module doc)."""
+def rebuild(cal, per_block, horizon):
+    """File every particle anew from its key (its place in the structure ignored: after all
+    keys changed, e.g. an epoch rebase): origin at the earliest key, block width and ring
+    length from the keys (module doc)."""
+    lk = _links(cal)
+    n = int(cal[N_])
     tmin = np.inf
+    tmax = -np.inf
     nfin = 0
     for i in range(n):
-        k = key[i]
+        k = cal[KEYS + i]
         if k != np.inf:
             nfin += 1
-            if k < tmin:
-                tmin = k
-    acc = 0.0
-    for i in range(n):
-        k = key[i]
-        if k != np.inf:
-            acc += k - tmin
-    cap = heads.shape[0] - 1
-    if nfin > 1 and acc > 0.0 and math.isfinite(acc):
-        mean = acc / nfin
-        width = per_block * mean / nfin
-        nb = int(min(max(math.ceil(horizon * nfin / per_block), 1), cap))
-    else:
-        width = 1.0
-        nb = 1
+            tmin = min(tmin, k)
+            tmax = max(tmax, k)
+    width = 1.0
+    nb = 1
+    if nfin > 1 and tmax > tmin and math.isfinite(tmax - tmin):
+        # lower quartile q of the positive key - tmin (ties with the earliest would give 0)
+        npos = 0
+        for i in range(n):
+            npos += (cal[KEYS + i] > tmin) & (cal[KEYS + i] != np.inf)
+        lo = 0.0
+        hi = tmax - tmin
+        want = max(npos // 4, 1)
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            if not (lo < mid < hi):
+                break
+            cnt = 0
+            for i in range(n):
+                r = cal[KEYS + i] - tmin
+                cnt += (r > 0.0) & (r <= mid)
+            if cnt >= want:
+                hi = mid
+            else:
+                lo = mid
+        if hi > 0.0:
+            width = per_block * hi / want
+            nb = int(min(max(math.ceil(horizon * nfin / per_block), 1), cal[CAP]))
     if not math.isfinite(tmin):
         tmin = 0.0
-    fmeta[T0] = tmin
-    fmeta[INV_W] = 1.0 / width
-    meta[CUR] = 0
-    meta[NB] = nb
-    meta[NFIN] = nfin
-    for b in range(heads.shape[0]):
-        heads[b] = -1
-    s = node.shape[0] - 1
-    node[s, LEFT] = -1
-    node[s, RIGHT] = -1
-    node[s, PARENT] = -1
-    node[s, WHERE] = NONE
+    cal[T0] = tmin
+    cal[INV_W] = 1.0 / width
+    cal[CUR] = 0.0
+    cal[NB] = nb
+    cal[NFIN] = nfin
+    cal[NOVF] = 0.0
+    hb = 4 * (n + 1)
+    for b in range(int(cal[CAP]) + 1):
+        lk[hb + b] = -1
+    for f in range(4):
+        lk[4 * n + f] = -1
+    lk[4 * n + WHERE] = NONE
     for i in range(n):
-        if key[i] != np.inf:
-            _file(node, key, heads, meta, fmeta, i)
+        if cal[KEYS + i] != np.inf:
+            _file(lk, cal, i)
         else:
-            node[i, WHERE] = NONE
+            lk[4 * i + WHERE] = NONE
+
+
+@kernel
+def clear(cal):
+    """Nothing scheduled; until the next ``rebuild`` every key goes to the overflow list
+    (O(1) per update, so that the start's predictions, one per particle, do not build a
+    search tree of all keys; the start ends with a rebuild)."""
+    lk = _links(cal)
+    n = int(cal[N_])
+    for i in range(n + 1):
+        for f in range(4):
+            lk[4 * i + f] = -1
+        lk[4 * i + WHERE] = NONE
+        cal[KEYS + i] = np.inf
+    cal[KEYS + n] = -np.inf
+    hb = 4 * (n + 1)
+    for b in range(int(cal[CAP]) + 1):
+        lk[hb + b] = -1
+    cal[T0] = 0.0
+    cal[INV_W] = 1.0
+    cal[CUR] = DEFER
+    cal[NB] = 1.0
+    cal[NFIN] = 0.0
+    cal[NOVF] = 0.0
+
+
+@kernel(inline=True)
+def set_key_only(cal, i, k):
+    """Set particle i's key without filing it (call rebuild afterwards)."""
+    cal[KEYS + i] = k
+
+
+@kernel
+def peek(cal):
+    """(index, key) of the earliest event (``top`` as a kernel of its own, for Python)."""
+    return top(cal)
+
+
+@kernel
+def runner_up_exact(cal, i, exclude):
+    """runner_up over every list (tests)."""
+    return runner_up(cal, i, exclude, 1 << 40)
+
+
+@kernel(inline=True)
+def prefetch(cal, i):
+    """Start loading particle i's row of links, which the next update of i reads first."""
+    prefetch_row(cal, int(cal[LO]) + 2 * i)
+
+
+def keys(cal):
+    """View of the n keys (Python)."""
+    n = int(cal[N_])
+    return cal[KEYS:KEYS + n]
+
+
+def root_time(cal) -> float:
+    """Time of the earliest pending event [event time of the epoch]."""
+    return float(peek(cal)[1])

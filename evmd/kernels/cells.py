@@ -8,7 +8,7 @@ cells (``winx``, ``winz`` cells either side). Crossing times come from dynamics.
 
 import numpy as np
 
-from . import calendar
+from . import blocks
 from .dynamics import boundary_crossing_ds
 from .layout import CELL, IMAGE_X, IMAGE_Z, LARGE, NXT, PARTNER, PRV, RADIUS, UX, UZ, X, Z
 from ._jit import kernel, prefetch_row
@@ -161,11 +161,12 @@ def prefetch_disk(pf, pe, pi, i):
 
 
 @kernel
-def prefetch_next_disk(pf, pe, pi, cal, i, skip):
-    """Start loading the rows of the disk with the next event, while the event of i (at the
-    calendar's root) is handled: the runner-up other than i's partner (calendar.runner_up
-    with this skip), unless i's event schedules an earlier one."""
-    nxt = calendar.runner_up(cal, i, skip, pi[i, PARTNER])
+def prefetch_next_disk(pf, pe, pi, cal, i):
+    """Start loading the rows of the disk with the next event, while the event of i (the
+    calendar's earliest) is handled: the runner-up other than i's partner (blocks.runner_up
+    within the current block's tree and the next block), unless i's event schedules an
+    earlier one."""
+    nxt = blocks.runner_up(cal, i, pi[i, PARTNER], 1)
     if nxt >= 0:
         prefetch_disk(pf, pe, pi, nxt)
 

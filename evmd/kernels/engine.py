@@ -18,7 +18,7 @@ that pair the earlier event may be the intruder's (docs/engine.md, the exact for
 
 import numpy as np
 
-from . import calendar, forced, scheduler
+from . import blocks, forced, scheduler
 from .boundaries import minimum_image, reflect
 from .cells import move_to_neighbour, scan_neighbours
 from .driving import apply_impulse, choose_partner
@@ -56,7 +56,7 @@ def predict(pf, pe, pi, cal, head, link, large_ids, prm, i, s):
         forced.predict_exact(pf, pe, pi, cal, head, link, large_ids, prm, i, s)
         return
     if prm.prefetch >= 1:
-        calendar.prefetch_path(cal, i, 6)  # climbed at the end, by scheduler.set_key
+        blocks.prefetch(cal, i)  # filed at the end, by scheduler.set_key
     best, bestj = walls_ds(pf, prm, i)
     best, bestj = scan_neighbours(pf, pi, head, link, large_ids, prm, i, s, best, bestj, pair_ds)
     _store_collision(pe, pi, link, prm, i, s, best, bestj)
@@ -248,12 +248,13 @@ def _rescale_s(x, s_e, f):
 @kernel
 def rebase(w, prm, s_e):
     """Start a new epoch at rescaled time s_e: stream everyone to s_e, turn scaled velocities
-    into true ones, shift every stored time. Event order is preserved; the tree is rebuilt."""
+    into true ones, shift every stored time. Event order is preserved; the calendar is rebuilt."""
     pf = w.pf
     pe = w.pe
     f = decay(s_e, prm.gamma)
     t_e = t_of_s(s_e, prm.gamma)
     n = pf.shape[0]
+    cal = w.cal
     for i in range(n):
         forced.move(pf, w.pi, prm, i, s_e)  # a forced particle's u(s_e) includes the force
         pf[i, UX] *= f
@@ -272,15 +273,15 @@ def rebase(w, prm, s_e):
         pe[i, KICK_S] = s_of_t(pe[i, KICK_T], prm.gamma)
         pe[i, FORCE_T] -= t_e
         pe[i, FORCE_S] = s_of_t(pe[i, FORCE_T], prm.gamma)
-        calendar.set_leaf(w.cal, i, scheduler.earliest(pe, i))
-    calendar.build(w.cal, n)
+        blocks.set_key_only(cal, i, scheduler.earliest(pe, i))
+    blocks.rebuild(cal, blocks.PER_BLOCK, blocks.HORIZON)
     if forced.exact(prm):  # the impulse F t of the exact force over the epoch just ended
         for j in w.large_ids:
             w.accum[F_FORCE_IMPULSE_X] += prm.exact_force_x * t_e
             w.accum[F_FORCE_IMPULSE_Z] += prm.exact_force_z * t_e
             if w.pi[j, PRESSED] != 0:  # completed to F t_e, then on its exact path again
                 forced.release(pf, pe, w.pi, w.link, prm, j, 0.0)
-                predict(pf, pe, w.pi, w.cal, w.head, w.link, w.large_ids, prm, j, 0.0)
+                predict(pf, pe, w.pi, cal, w.head, w.link, w.large_ids, prm, j, 0.0)
 
 
 @kernel

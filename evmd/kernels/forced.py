@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from . import calendar, scheduler
+from . import blocks, scheduler
 from .boundaries import minimum_image
 from .cells import block_of, move_to_neighbour, outside_window, scan_block, scan_strip, wrap
 from .driving import apply_impulse
@@ -197,7 +197,7 @@ def predict_exact(pf, pe, pi, cal, head, link, large_ids, prm, i, s):
     block as usual and tests the large particles along their exact paths, up to its next event
     of another kind (which tests them again); a forced particle: _predict_forced."""
     if prm.prefetch >= 1:
-        calendar.prefetch_path(cal, i, 6)
+        blocks.prefetch(cal, i)
     if pi[i, LARGE] != 0:
         _predict_forced(pf, pe, pi, cal, head, link, large_ids, prm, i, s)
         return

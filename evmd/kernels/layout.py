@@ -28,7 +28,8 @@ import numpy as np
 # Version of this layout; stored in checkpoints, which only resume under the same layout.
 # 4: Params.exact_force_x/z (the exact constant force on the large particles).
 # 5: pi PRESSED / PRESSED_HIT and Params.pressed_interval (pressed contacts, exact force).
-LAYOUT_VERSION = 5
+# 6: cal is the block calendar (blocks.py), no longer the tournament tree.
+LAYOUT_VERSION = 6
 
 # --- pf columns (float64, 64-byte rows): everything a neighbour test or a collision reads.
 # Kept to one cache line per disk so that the hot data of N = 20000 disks (1.3 MB) fits L2.
@@ -83,7 +84,8 @@ World = namedtuple(
         "pf",         # (N, NF) float64 per-particle state (positions, velocities, ...)
         "pe",         # (N, NE) float64 per-particle event times and the mass
         "pi",         # (N, NI) int32 per-particle integers (64-byte rows)
-        "cal",        # (4P,) float64 tournament tree, (time, winner) per node (calendar.py)
+        "cal",        # float64 event calendar: header, keys, int32 links and block-list
+                      # heads (blocks.py), ~26 bytes per particle
         "head",       # (ncx*ncz,) int64 first particle of each cell, -1 if empty
         "link",       # (N, 2) int32 view of pf[:, LINKS]: cell-list link and collision
                       # counter (link_view; rebuilt from pf, not stored in checkpoints)

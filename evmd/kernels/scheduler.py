@@ -10,7 +10,7 @@ numba does not cache machine code with such addresses (nor can a namedtuple made
 cached: its type holds them). The loop owns
 what every dynamics shares (DynamO's scheduler):
 
-* one scheduled event per particle, ordered by the tournament tree (calendar.py), whose
+* one scheduled event per particle, ordered by the block calendar (blocks.py), whose
   key a dynamics' ``predict`` sets to the earliest of the particle's event slots
   (pe[COLL_S], pe[CROSS_S], pe[KICK_S], pe[FORCE_S], in the dynamics' own event time: s for
   the engine, t for the growth);
@@ -45,7 +45,7 @@ from collections import namedtuple
 
 import numpy as np
 
-from . import calendar
+from . import blocks
 from .cells import build as build_cells
 from .cells import (
     crossing_ds, prefetch_block, prefetch_disk, prefetch_next_disk, scan_large, scan_strip,
@@ -82,7 +82,7 @@ def earliest(pe, i):
 @kernel(inline=True)
 def set_key(pe, cal, i):
     """Re-sort particle i in the calendar after its slots changed."""
-    calendar.update(cal, i, earliest(pe, i))
+    blocks.update(cal, i, earliest(pe, i))
 
 
 @kernel(inline=True)
@@ -149,15 +149,14 @@ def advance(w, prm, dyn, rng, s_end, max_events, watch_events, max_event_rate, h
     pf, pe, pi, cal = w.pf, w.pe, w.pi, w.cal
     link = w.link
     counters = w.counters
-    skip = calendar.hint_skip(cal)
     n_done = 0
     s_watch = -1.0
     n_watch = 0
     while True:
-        i, s = calendar.top(cal)
-        if prm.prefetch >= 1:
+        i, s = blocks.top(cal)
+        if prm.prefetch >= 1 and i >= 0:
             prefetch_disk(pf, pe, pi, i)
-            prefetch_next_disk(pf, pe, pi, cal, i, skip)
+            prefetch_next_disk(pf, pe, pi, cal, i)
         if not (s < s_end):
             if math.isnan(s):
                 return ST_NAN, s, n_done
@@ -219,8 +218,8 @@ def start(w, prm, dyn):
     pi = w.pi
     build_cells(w.pf, pi, w.head, w.link, prm)
     n = w.pf.shape[0]
-    w.cal[0::2] = INF
-    calendar.build(w.cal, n)
+    cal = w.cal
+    blocks.clear(cal)
     for i in range(n):
         dyn.clear(w, prm, i)
     for j in w.large_ids:
@@ -228,3 +227,4 @@ def start(w, prm, dyn):
     for i in range(n):
         if pi[i, LARGE] == 0:
             dyn.predict(w, prm, i, 0.0)
+    blocks.rebuild(cal, blocks.PER_BLOCK, blocks.HORIZON)

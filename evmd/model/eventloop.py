@@ -14,7 +14,7 @@ import time as _time
 
 import numpy as np
 
-from evmd.kernels import calendar, engine
+from evmd.kernels import blocks, engine
 from evmd.kernels import layout as L
 from evmd.kernels.dynamics import s_of_t, t_of_s_np
 from evmd.kernels.layout import ST_BUDGET, ST_DONE, ST_NAN, ST_WATCHDOG, Params, World
@@ -86,7 +86,7 @@ class EventLoop:
         """Simulated time reached [time]: between calls the loop's time; inside an epoch
         (from a progress callback) the time of the next pending event, which the loop has
         not passed yet, capped at the epoch's end."""
-        s_next = calendar.root_time(self.world.cal)
+        s_next = blocks.root_time(self.world.cal)
         if not math.isfinite(s_next) or s_next <= 0.0:
             return self.time
         dt = float(t_of_s_np(s_next, self.params.gamma))

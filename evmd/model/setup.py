@@ -18,7 +18,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from evmd.config import Config, ConfigError
-from evmd.kernels import calendar, tuning
+from evmd.kernels import blocks, tuning
 from evmd.kernels import layout as L
 from evmd.kernels.dynamics import s_of_t
 from evmd.kernels.layout import Params, World
@@ -289,7 +289,7 @@ def new_world(positions, velocities, radii, masses, ncells: int, large, inv_mass
         pi[:, L.KICKABLE] = kickable
     pi[:, L.PARTNER] = L.NO_PARTNER
     return World(
-        pf=pf, pe=pe, pi=pi, cal=calendar.new(n),
+        pf=pf, pe=pe, pi=pi, cal=blocks.new(n),
         head=np.full(ncells, -1, dtype=np.int64),
         link=L.new_link(pf),
         large_ids=np.flatnonzero(large).astype(np.int64),
