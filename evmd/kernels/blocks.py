@@ -437,8 +437,17 @@ def runner_up_exact(cal, i, exclude):
 
 @kernel(inline=True)
 def prefetch(cal, i):
-    """Start loading particle i's row of links, which the next update of i reads first."""
-    prefetch_row(cal, int(cal[LO]) + 2 * i)
+    """Start loading particle i's row of links, which the next update of i reads first,
+    and the rows of its list neighbours, which its removal rewrites."""
+    lo = int(cal[LO])
+    prefetch_row(cal, lo + 2 * i)
+    lk = cal[lo:].view(np.int32)
+    p = lk[4 * i + LEFT]
+    q = lk[4 * i + RIGHT]
+    if p >= 0:
+        prefetch_row(cal, lo + 2 * p)
+    if q >= 0:
+        prefetch_row(cal, lo + 2 * q)
 
 
 def keys(cal):

@@ -166,7 +166,7 @@ def prefetch_next_disk(pf, pe, pi, cal, i):
     calendar's earliest) is handled: the runner-up other than i's partner (blocks.runner_up
     within the current block's tree and the next block), unless i's event schedules an
     earlier one."""
-    nxt = blocks.runner_up(cal, i, pi[i, PARTNER], 1)
+    nxt = blocks.runner_up(cal, i, pi[i, PARTNER], 0)
     if nxt >= 0:
         prefetch_disk(pf, pe, pi, nxt)
 
