@@ -50,7 +50,7 @@ TREE, NONE = -1, -2
 N_, T0, INV_W, CUR, NB, NFIN, CAP, LO, NOVF = 0, 1, 2, 3, 4, 5, 6, 7, 8  # header of cal
 KEYS = 10
 DEFER = -float(1 << 62)  # CUR before the first rebuild: every key goes to the overflow, O(1)
-PER_BLOCK = 8.0   # mean events per block (bench_blocks.py: 4-16 within 10%)
+PER_BLOCK = 4.0   # mean events per block (bench_blocks.py: 4-16 within 10%)
 HORIZON = 4.0     # ring span, in mean delays
 
 
