@@ -1,5 +1,6 @@
-"""Event calendar, prototype (issue 15): a small search tree over the current time block,
-unsorted lists for the later blocks and an overflow list (the referee's scheme, written anew).
+"""Event calendar (issue 15): the current time block scanned for its earliest key, unsorted
+lists for the later blocks and an overflow list (the referee's scheme, written anew, with the
+referee's search tree of the current block replaced by a scan of its few keys).
 
 One event per particle, key ``key[i]`` (+inf: nothing scheduled). Time is cut into blocks
 of width w from an origin t0 fixed at the last ``rebuild``: the block of a key k is
@@ -7,17 +8,20 @@ floor((k - t0) / w), computed as ``(k - t0) * inv_w``, a function of k alone tha
 decreases with k (so the order of blocks never contradicts the order of keys, whatever the
 block was when a key was filed). With ``cur`` the current block:
 
-* keys in blocks <= cur sit in an (unbalanced) binary search tree ordered by (key, index)
-  lexicographically, so that ties go to the lower index as in the tournament tree
-  (calendar.py): the two calendars pop the same particles in the same order;
+* keys in blocks <= cur sit in the current block's unsorted list (WHERE = TREE), which
+  ``top`` scans for the least (key, index) lexicographically, so that ties go to the lower
+  index as in the tournament tree (calendar.py): the two calendars pop the same particles in
+  the same order. (A binary search tree of the current block, as the referee has, was
+  measured first: 4-5% slower in the engine than this scan of ~PER_BLOCK keys, its inserts
+  a chain of unpredictable branches; ``_tree_remove`` and ``_successor`` are left from it.)
 * keys in blocks cur+1 .. cur+nb-1 sit in doubly linked, unsorted lists, one per block, in a
   ring of nb heads (block b at heads[b % nb]);
 * later keys sit in one overflow list (heads[nb]), filed again each time the ring turns
   (cur % nb == 0).
 
-``top`` returns the tree's leftmost node; when the tree is empty it moves on to the next
-block (its list goes into the tree). An update is a removal and an insertion, O(1) for the
-lists and O(depth) in the tree, which holds about one block's events.
+``top`` scans the current list; when it is empty it moves on to the next block (whose list
+becomes the current one). An update is a removal and an insertion, O(1); a pop costs a scan
+of the current block (about PER_BLOCK keys).
 
 The calendar is one flat float64 array ``cal`` (World.cal; no jitclass, and one array to
 pass to a kernel, as the tournament tree was: a tuple of arrays passed to a kernel that is
@@ -26,8 +30,8 @@ not inlined goes on the stack member by member, measured as a loss): a header
 the overflow), the keys at
 cal[KEYS + i] (i = N: the tree's sentinel, -inf), and from cal[LO] on an int32 view ``lk``
 (``_links``) with a 16-byte row [LEFT, RIGHT, PARENT, WHERE] per particle at lk[4 i]
-(a list uses LEFT/RIGHT as previous/next; row N is the sentinel, whose RIGHT is the root)
-and after them the CAP + 1 heads (lk[4 (N + 1) + b]). WHERE is TREE, NONE, a ring slot
+(LEFT/RIGHT are the previous and next in the particle's list) and after them the CAP + 1
+heads of the ring and the overflow (lk[4 (N + 1) + b]), then the current block's head. WHERE is TREE, NONE, a ring slot
 0..nb-1 or nb (the overflow).
 
 Block width (``rebuild``): the pop rate right after the rebuild is the density of keys
@@ -60,7 +64,7 @@ def size(n, capacity=None):
         capacity = n // 2 + 1
     lo = KEYS + n + 1
     lo += lo & 1  # 16-byte link rows: none straddles a cache line
-    return lo + (4 * (n + 1) + capacity + 1 + 1) // 2, capacity, lo
+    return lo + (4 * (n + 1) + capacity + 2 + 1) // 2, capacity, lo  # links, heads, current
 
 
 def new(n, capacity=None):
@@ -92,52 +96,15 @@ def _less(cal, a, b):
 
 @kernel(inline=True)
 def _tree_insert(lk, cal, i):
-    s = int(cal[N_])
-    loc = s
+    """Put i into the current block's list (unsorted; ``top`` scans it)."""
+    hb = 4 * (int(cal[N_]) + 1) + int(cal[CAP]) + 1  # the current block's head
+    h = lk[hb]
     lk[4 * i + LEFT] = -1
-    lk[4 * i + RIGHT] = -1
+    lk[4 * i + RIGHT] = h
     lk[4 * i + WHERE] = TREE
-    side = RIGHT  # the sentinel's only child is its right one
-    nxt = lk[4 * s + RIGHT]
-    while nxt >= 0:
-        loc = nxt
-        side = LEFT if _less(cal, i, loc) else RIGHT
-        nxt = lk[4 * loc + side]
-    lk[4 * loc + side] = i
-    lk[4 * i + PARENT] = loc
-
-
-@kernel(inline=True)
-def _tree_remove(lk, i):
-    parent = lk[4 * i + PARENT]
-    left = lk[4 * i + LEFT]
-    right = lk[4 * i + RIGHT]
-    if left < 0:
-        m = right
-        if m >= 0:
-            lk[4 * m + PARENT] = parent
-    elif right < 0:
-        m = left
-        lk[4 * m + PARENT] = parent
-    else:  # two children: the successor (leftmost of the right subtree) takes i's place
-        m = right
-        while lk[4 * m + LEFT] >= 0:
-            m = lk[4 * m + LEFT]
-        pm = lk[4 * m + PARENT]
-        if pm != i:
-            r = lk[4 * m + RIGHT]
-            lk[4 * pm + LEFT] = r
-            if r >= 0:
-                lk[4 * r + PARENT] = pm
-            lk[4 * m + RIGHT] = right
-            lk[4 * right + PARENT] = m
-        lk[4 * m + LEFT] = left
-        lk[4 * left + PARENT] = m
-        lk[4 * m + PARENT] = parent
-    if lk[4 * parent + LEFT] == i:
-        lk[4 * parent + LEFT] = m
-    else:
-        lk[4 * parent + RIGHT] = m
+    if h >= 0:
+        lk[4 * h + LEFT] = i
+    lk[hb] = i
 
 
 @kernel(inline=True)
@@ -188,7 +155,7 @@ def _remove(lk, cal, i):
         return
     cal[NFIN] -= 1.0
     if w == TREE:
-        _tree_remove(lk, i)
+        _unlink(lk, 4 * (int(cal[N_]) + 1) + int(cal[CAP]) + 1, i, 0)
     else:
         _unlink(lk, 4 * (int(cal[N_]) + 1), i, w)
         if w == int(cal[NB]):
@@ -260,37 +227,21 @@ def _skip_to_overflow(cal):
 def top(cal):
     """(index, key) of the earliest event; (-1, inf) if nothing is scheduled."""
     lk = _links(cal)
-    s = int(cal[N_])
-    r = lk[4 * s + RIGHT]
+    hc = 4 * (int(cal[N_]) + 1) + int(cal[CAP]) + 1
+    r = lk[hc]
     while r < 0:
         if cal[NFIN] == 0.0:
             return -1, np.inf
         if cal[NFIN] == cal[NOVF]:
             _skip_to_overflow(cal)
         _next_block(cal)
-        r = lk[4 * s + RIGHT]
-    nxt = lk[4 * r + LEFT]
-    while nxt >= 0:
-        r = nxt
-        nxt = lk[4 * r + LEFT]
-    return r, cal[KEYS + r]
-
-
-@kernel(inline=True)
-def _successor(lk, s, x):
-    """The tree node after x, or -1 (s: the sentinel)."""
-    r = lk[4 * x + RIGHT]
-    if r >= 0:
-        nxt = lk[4 * r + LEFT]
-        while nxt >= 0:
-            r = nxt
-            nxt = lk[4 * r + LEFT]
-        return r
-    p = lk[4 * x + PARENT]
-    while p != s and lk[4 * p + RIGHT] == x:
-        x = p
-        p = lk[4 * x + PARENT]
-    return -1 if p == s else p
+        r = lk[hc]
+    best = r
+    j = lk[4 * r + RIGHT]
+    while j >= 0:
+        best = j if _less(cal, j, best) else best
+        j = lk[4 * j + RIGHT]
+    return best, cal[KEYS + best]
 
 
 @kernel(inline=True)
@@ -305,7 +256,7 @@ def _list_min(lk, cal, j, exclude, best):
 @kernel(inline=True)
 def runner_up(cal, i, exclude, lists):
     """The particle of the earliest event other than i (the earliest, just returned by
-    ``top``) and ``exclude``; -1 if none. In the tree first; if the tree has no other node
+    ``top``) and ``exclude``; -1 if none. In the current block first; if it has no other key
     and ``lists`` > 0, the earliest of the next non-empty block among the next ``lists``
     (with lists >= nb also the overflow, which may hold keys of the ring's later blocks:
     then exact)."""
@@ -313,9 +264,12 @@ def runner_up(cal, i, exclude, lists):
         return -1
     lk = _links(cal)
     s = int(cal[N_])
-    x = _successor(lk, s, i)
-    if x == exclude and x >= 0:
-        x = _successor(lk, s, x)
+    x = -1
+    j = lk[4 * (s + 1) + int(cal[CAP]) + 1]
+    while j >= 0:
+        if j != i and j != exclude and (x < 0 or _less(cal, j, x)):
+            x = j
+        j = lk[4 * j + RIGHT]
     if x >= 0 or lists <= 0:
         return x
     nb = int(cal[NB])
@@ -381,7 +335,7 @@ def rebuild(cal, per_block, horizon):
     cal[NFIN] = nfin
     cal[NOVF] = 0.0
     hb = 4 * (n + 1)
-    for b in range(int(cal[CAP]) + 1):
+    for b in range(int(cal[CAP]) + 2):
         lk[hb + b] = -1
     for f in range(4):
         lk[4 * n + f] = -1
@@ -407,7 +361,7 @@ def clear(cal):
         cal[KEYS + i] = np.inf
     cal[KEYS + n] = -np.inf
     hb = 4 * (n + 1)
-    for b in range(int(cal[CAP]) + 1):
+    for b in range(int(cal[CAP]) + 2):
         lk[hb + b] = -1
     cal[T0] = 0.0
     cal[INV_W] = 1.0
