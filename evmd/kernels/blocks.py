@@ -13,7 +13,7 @@ block was when a key was filed). With ``cur`` the current block:
   index as in the tournament tree (calendar.py): the two calendars pop the same particles in
   the same order. (A binary search tree of the current block, as the referee has, was
   measured first: 4-5% slower in the engine than this scan of ~PER_BLOCK keys, its inserts
-  a chain of unpredictable branches; ``_tree_remove`` and ``_successor`` are left from it.)
+  a chain of unpredictable branches; its code is in commit 9ae121d.)
 * keys in blocks cur+1 .. cur+nb-1 sit in doubly linked, unsorted lists, one per block, in a
   ring of nb heads (block b at heads[b % nb]);
 * later keys sit in one overflow list (heads[nb]), filed again each time the ring turns
@@ -27,12 +27,12 @@ The calendar is one flat float64 array ``cal`` (World.cal; no jitclass, and one 
 pass to a kernel, as the tournament tree was: a tuple of arrays passed to a kernel that is
 not inlined goes on the stack member by member, measured as a loss): a header
 [N, T0, INV_W, CUR, NB, NFIN, CAP, LO, NOVF] (counters as exact floats; NOVF the keys in
-the overflow), the keys at
-cal[KEYS + i] (i = N: the tree's sentinel, -inf), and from cal[LO] on an int32 view ``lk``
-(``_links``) with a 16-byte row [LEFT, RIGHT, PARENT, WHERE] per particle at lk[4 i]
-(LEFT/RIGHT are the previous and next in the particle's list) and after them the CAP + 1
-heads of the ring and the overflow (lk[4 (N + 1) + b]), then the current block's head. WHERE is TREE, NONE, a ring slot
-0..nb-1 or nb (the overflow).
+the overflow), the keys at cal[KEYS + i] (row N unused, -inf), and from cal[LO] on an int32
+view ``lk`` (``_links``) with a 16-byte row [LEFT, RIGHT, PARENT (unused), WHERE] per
+particle at lk[4 i] (LEFT/RIGHT: previous and next in the particle's list), then the CAP + 1
+heads of the ring and the overflow (lk[4 (N + 1) + b]) and the current block's head. WHERE
+is TREE (the current block), NONE, a ring slot 0..nb-1 or nb (the overflow). 26 bytes per
+particle (the tournament tree: 33-64).
 
 Block width (``rebuild``): the pop rate right after the rebuild is the density of keys
 just above the earliest one, estimated from the lower quartile q of (key - earliest key)
@@ -54,7 +54,7 @@ TREE, NONE = -1, -2
 N_, T0, INV_W, CUR, NB, NFIN, CAP, LO, NOVF = 0, 1, 2, 3, 4, 5, 6, 7, 8  # header of cal
 KEYS = 10
 DEFER = -float(1 << 62)  # CUR before the first rebuild: every key goes to the overflow, O(1)
-PER_BLOCK = 4.0   # mean events per block (bench_blocks.py: 4-16 within 10%)
+PER_BLOCK = 4.0   # mean events per block (bench_blocks.py: 4-8 within 5%; engine A/B: 4 >= 8)
 HORIZON = 4.0     # ring span, in mean delays
 
 
@@ -95,7 +95,7 @@ def _less(cal, a, b):
 
 
 @kernel(inline=True)
-def _tree_insert(lk, cal, i):
+def _cur_insert(lk, cal, i):
     """Put i into the current block's list (unsorted; ``top`` scans it)."""
     hb = 4 * (int(cal[N_]) + 1) + int(cal[CAP]) + 1  # the current block's head
     h = lk[hb]
@@ -137,7 +137,7 @@ def _file(lk, cal, i):
     cur = cal[CUR]
     nbf = cal[NB]
     if not (x >= cur + 1.0):  # block <= cur (or NaN): the tree
-        _tree_insert(lk, cal, i)
+        _cur_insert(lk, cal, i)
     else:
         nb = int(nbf)
         hb = 4 * (int(cal[N_]) + 1)
@@ -197,7 +197,7 @@ def _next_block(cal):
     lk[hb + slot] = -1
     while i >= 0:
         nxt = lk[4 * i + RIGHT]
-        _tree_insert(lk, cal, i)
+        _cur_insert(lk, cal, i)
         i = nxt
 
 
