@@ -188,28 +188,28 @@ def calendar_cost(n, events=2_000_000, repeat=3):
 
 def hint_accuracy(n, eta, events=100_000):
     """Share of events whose successor is the disk the next-event prefetch named
-    (calendar.runner_up as cells.prefetch_next_disk calls it), with the walk as the engine
-    does it and with the full walk; events processed one at a time after a relaxation, under
+    (blocks.runner_up as cells.prefetch_next_disk calls it), within the current block as the
+    engine does it and over all blocks; events processed one at a time after a relaxation, under
     both numberings (_numberings). Returns {numbering: (engine's walk, full walk, levels
     skipped)}."""
     import numpy as np
 
-    from evmd.kernels import calendar, engine
+    from evmd.kernels import blocks, engine
     from evmd.kernels.layout import PARTNER
 
     sims, _ = _numberings(n, eta, 20 * n)
     out = {}
     for labels, sim in sims.items():
         w, cal = sim.w, sim.w.cal
-        skip = calendar.hint_skip(cal)
+        skip = 0  # the block calendar's hint: the current block only (blocks.runner_up)
         hit = hit_full = 0
         for _ in range(events):
-            i, _ = calendar.top(cal)
+            i, _ = blocks.peek(cal)
             partner = w.pi[i, PARTNER]
-            hint = calendar.runner_up(cal, i, skip, partner)
-            full = calendar.runner_up(cal, i, 0, partner)
+            hint = blocks.runner_up(cal, i, partner, 0)
+            full = blocks.runner_up_exact(cal, i, partner)
             engine.advance(w, sim.prm, sim.rng, np.inf, 1, 1 << 62, np.inf)
-            nxt = calendar.top(cal)[0]
+            nxt = blocks.peek(cal)[0]
             hit += nxt == hint
             hit_full += nxt == full
         out[labels] = (hit / events, hit_full / events, skip)
