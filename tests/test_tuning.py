@@ -10,6 +10,7 @@ import pytest
 import evmd
 from evmd.kernels import layout as L
 from evmd.kernels import tuning
+from tests.test_checkpoint import same_bytes
 
 # large enough to be measured on any CPU (World above L2 / 8 for an L2 up to 2 MB)
 CFG = {"system": {"n": 1500, "packing_fraction": 0.6}, "run": {"seed": 3},
@@ -69,8 +70,8 @@ def test_measurement_changes_no_result(fresh_cache, monkeypatch):
 def test_copy_world_is_deep_and_keeps_the_link_view():
     sim = evmd.Simulation({"system": {"n": 200, "packing_fraction": 0.5}, "run": {"seed": 1}})
     w = tuning.copy_world(sim.w)
-    for name in sim.w._fields:
-        assert np.array_equal(getattr(w, name), getattr(sim.w, name))
+    for name in sim.w._fields:  # bytes: cal's int32 links read as NaN doubles
+        assert same_bytes(getattr(w, name), getattr(sim.w, name)), name
     assert np.shares_memory(w.link, w.pf) and not np.shares_memory(w.pf, sim.w.pf)
     w.link[0, L.COUNT] += 1
     assert sim.w.link[0, L.COUNT] + 1 == w.link[0, L.COUNT]
