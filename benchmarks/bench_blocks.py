@@ -1,26 +1,22 @@
-"""The referee's event calendar (kernels/blocks.py: a search tree over the current time block,
-unsorted block lists, an overflow list) against evmd's tournament tree (kernels/calendar.py),
-in the pattern of ``bench_calendar.py`` / ``bench_engine.py --calendar``.
+"""The event calendar (kernels/blocks.py: the current time block scanned, unsorted lists for
+the later blocks, an overflow list) against the tournament tree it replaced
+(kernels/calendar.py), in the pattern of ``bench_calendar.py``.
 
     python benchmarks/bench_blocks.py                      # N = 2000, 20000, 200000
     python benchmarks/bench_blocks.py --n 20000 --per-block 1 4 16 64 --repeat 5
 
 Pattern: pop the earliest event, give its particle a new key (an exponential delay of mean 1,
 the keys' own mean) and, 7 times in 10, also a particle 1-8 labels away (the partner of a
-collision); delays drawn beforehand, so only the calendar is timed. ``--hint`` adds, per
-event, the next-event hint the engine computes (calendar.runner_up with hint_skip, passing
-over the partner; blocks.runner_up within the tree and the next block). The two calendars
-run alternately, ``--repeat`` times each after a compiling run; the table gives the median
-and the range of CPU time per event, and both must pop the same particles at the same times
+collision); delays drawn beforehand, so only the calendar is timed. The two calendars run
+alternately, ``--repeat`` times each after a compiling run; the table gives the median and
+the range of CPU time per event, and both must pop the same particles at the same times
 (checked bit for bit on the first 200000 events of every run).
 """
 
 from __future__ import annotations
 
 import argparse
-import os
 import subprocess
-import sys
 import time
 
 import numpy as np
@@ -30,17 +26,14 @@ from evmd.kernels._jit import kernel
 
 
 @kernel
-def _run_tree(cal, n, delay, partner, out, hint):
+def _run_tree(cal, n, delay, partner, out):
     acc = 0.0
-    skip = calendar.hint_skip(cal)
     for k in range(delay.shape[0]):
         i, t = calendar.top(cal)
         if k < out.shape[0]:
             out[k, 0] = i
             out[k, 1] = t
         j = (i + partner[k]) % n if partner[k] >= 0 else -1
-        if hint:
-            acc += calendar.runner_up(cal, i, skip, j)
         calendar.update(cal, i, t + delay[k, 0])
         if j >= 0:
             calendar.update(cal, j, t + delay[k, 1])
@@ -49,7 +42,7 @@ def _run_tree(cal, n, delay, partner, out, hint):
 
 
 @kernel
-def _run_blocks(c, n, delay, partner, out, hint):
+def _run_blocks(c, n, delay, partner, out):
     acc = 0.0
     for k in range(delay.shape[0]):
         i, t = blocks.top(c)
@@ -57,8 +50,6 @@ def _run_blocks(c, n, delay, partner, out, hint):
             out[k, 0] = i
             out[k, 1] = t
         j = (i + partner[k]) % n if partner[k] >= 0 else -1
-        if hint:
-            acc += blocks.runner_up(c, i, j, 1)
         blocks.update(c, i, t + delay[k, 0])
         if j >= 0:
             blocks.update(c, j, t + delay[k, 1])
@@ -74,28 +65,28 @@ def pattern(n, events, seed=0):
     return keys0, delay, partner
 
 
-def run_tree(keys0, delay, partner, out, hint):
+def run_tree(keys0, delay, partner, out):
     n = len(keys0)
     cal = calendar.new(n)
     for i in range(n):
         calendar.set_leaf(cal, i, keys0[i])
     calendar.build(cal, n)
     t0 = time.process_time()
-    _run_tree(cal, n, delay, partner, out, hint)
+    _run_tree(cal, n, delay, partner, out)
     return time.process_time() - t0, cal.nbytes
 
 
-def run_blocks(keys0, delay, partner, out, hint, per_block, horizon):
+def run_blocks(keys0, delay, partner, out, per_block, horizon):
     n = len(keys0)
     c = blocks.new(n)
     blocks.keys(c)[:] = keys0
     blocks.rebuild(c, per_block, horizon)
     t0 = time.process_time()
-    _run_blocks(c, n, delay, partner, out, hint)
+    _run_blocks(c, n, delay, partner, out)
     return time.process_time() - t0, c.nbytes
 
 
-def compare(n, events, per_block, horizon, repeat, hint):
+def compare(n, events, per_block, horizon, repeat):
     keys0, delay, partner = pattern(n, events)
     ncheck = min(events, 200_000)
     times = {"tree": [], "blocks": []}
@@ -106,10 +97,9 @@ def compare(n, events, per_block, horizon, repeat, hint):
         order = ("tree", "blocks") if r % 2 == 0 else ("blocks", "tree")
         for name in order:
             if name == "tree":
-                dt, size[name] = run_tree(keys0, delay, partner, out_t, hint)
+                dt, size[name] = run_tree(keys0, delay, partner, out_t)
             else:
-                dt, size[name] = run_blocks(keys0, delay, partner, out_b, hint, per_block,
-                                            horizon)
+                dt, size[name] = run_blocks(keys0, delay, partner, out_b, per_block, horizon)
             if r:
                 times[name].append(dt / events * 1e9)
         if not np.array_equal(out_t, out_b):
@@ -126,20 +116,19 @@ def main():
     ap.add_argument("--horizon", type=float, default=blocks.HORIZON)
     ap.add_argument("--events", type=float, default=2e6)
     ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--hint", action="store_true", help="also compute the next-event hint")
     args = ap.parse_args()
     cpu = subprocess.run("lscpu | grep 'Model name'", shell=True, capture_output=True,
                          text=True).stdout.strip()
     print(f"# {time.strftime('%Y-%m-%d %H:%M')} UTC; {cpu}; loadavg "
           f"{open('/proc/loadavg').read().strip()}")
-    print(f"# ns per event (pop + 1.7 updates{' + hint' if args.hint else ''}), CPU time, "
+    print("# ns per event (pop + 1.7 updates), CPU time, "
           f"median (min-max) of {args.repeat} alternated runs; horizon {args.horizon}; "
           f"same pops checked")
     print("| N | per block | tree ns | blocks ns | tree/blocks | bytes/particle tree, blocks |")
     print("|---|---|---|---|---|---|")
     for n in args.n:
         for pb in args.per_block:
-            t, size = compare(n, int(args.events), pb, args.horizon, args.repeat, args.hint)
+            t, size = compare(n, int(args.events), pb, args.horizon, args.repeat)
             a, b = np.array(t["tree"]), np.array(t["blocks"])
             print(f"| {n} | {pb:g} | {np.median(a):.0f} ({a.min():.0f}-{a.max():.0f}) | "
                   f"{np.median(b):.0f} ({b.min():.0f}-{b.max():.0f}) | "

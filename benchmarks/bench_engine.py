@@ -19,8 +19,8 @@
 Each case: build the state, run a warm-up, then time ``--events`` events inside the kernel
 (Simulation.wall_seconds: time spent in the event loop, compilation and Python excluded).
 Reported: events/s, collisions/s, ns per collision, the share of each event kind, memory per
-particle (all kernel arrays), and the cost per collision relative to N = 2000 (flat = O(log N)
-calendar and O(1) neighbour work per event). Results depend on the machine and its load: the
+particle (all kernel arrays), and the cost per collision relative to N = 2000 (flat = O(1)
+calendar and neighbour work per event). Results depend on the machine and its load: the
 header prints the load average; compare runs made under the same conditions.
 """
 
@@ -148,50 +148,32 @@ def aged_labels(n, eta, age, repeat=3):
 
 
 def calendar_cost(n, events=2_000_000, repeat=3):
-    """ns per event of the calendar alone, in the engine's pattern: pop the earliest event,
-    give its disk a new key (an exponential delay with the keys' own mean) and, 7 times in
-    10, also a disk 1-8 labels away (the partner; in a relaxed Morton-numbered state about
-    two thirds of the partners are that close, the others further). Delays drawn
-    beforehand, so only the tournament tree is timed (calendar.top / calendar.update, the
-    kernels the engine calls), without the scans competing for cache."""
-    import numba as nb
+    """ns per event of the event calendar alone (blocks.top / blocks.update, the kernels the
+    engine calls), in the engine's pattern (bench_blocks.pattern: pop the earliest event,
+    give its disk a new key, an exponential delay with the keys' own mean, and, 7 times in
+    10, also a disk 1-8 labels away, the partner; in a relaxed Morton-numbered state about
+    two thirds of the partners are that close), delays drawn beforehand, without the scans
+    competing for cache; best of ``repeat`` CPU-time runs."""
     import numpy as np
 
-    from evmd.kernels import calendar
+    from bench_blocks import pattern, run_blocks
 
-    @nb.njit
-    def pattern(cal, n, delay, partner):
-        acc = 0.0
-        for k in range(delay.shape[0]):
-            i, t = calendar.top(cal)
-            calendar.update(cal, i, t + delay[k, 0])
-            if partner[k] >= 0:
-                calendar.update(cal, (i + partner[k]) % n, t + delay[k, 1])
-            acc += t
-        return acc
+    from evmd.kernels import blocks
 
-    rng = np.random.default_rng(0)
-    cal = calendar.new(n)
-    for i in range(n):
-        calendar.set_leaf(cal, i, rng.exponential(1.0))
-    calendar.build(cal, n)
-    delay = rng.exponential(1.0, (events, 2))
-    partner = np.where(rng.random(events) < 0.7, rng.integers(1, 9, events), -1)
-    pattern(cal, n, delay[:1000], partner[:1000])
-    best = np.inf
-    for _ in range(repeat):
-        t0 = time.process_time()
-        pattern(cal, n, delay, partner)
-        best = min(best, time.process_time() - t0)
+    keys0, delay, partner = pattern(n, events)
+    no_check = np.zeros((0, 2))
+    run_blocks(keys0, delay[:1000], partner[:1000], no_check, blocks.PER_BLOCK, blocks.HORIZON)
+    best = min(run_blocks(keys0, delay, partner, no_check, blocks.PER_BLOCK, blocks.HORIZON)[0]
+               for _ in range(repeat))
     return best / events * 1e9
 
 
 def hint_accuracy(n, eta, events=100_000):
     """Share of events whose successor is the disk the next-event prefetch named
-    (blocks.runner_up as cells.prefetch_next_disk calls it), within the current block as the
-    engine does it and over all blocks; events processed one at a time after a relaxation, under
-    both numberings (_numberings). Returns {numbering: (engine's walk, full walk, levels
-    skipped)}."""
+    (blocks.runner_up as cells.prefetch_next_disk calls it: within the current block), and
+    the share for the second earliest event of all (passing over the partner as well);
+    events processed one at a time after a relaxation, under both numberings (_numberings).
+    Returns {numbering: (hint, second earliest)}."""
     import numpy as np
 
     from evmd.kernels import blocks, engine
@@ -201,18 +183,21 @@ def hint_accuracy(n, eta, events=100_000):
     out = {}
     for labels, sim in sims.items():
         w, cal = sim.w, sim.w.cal
-        skip = 0  # the block calendar's hint: the current block only (blocks.runner_up)
         hit = hit_full = 0
         for _ in range(events):
             i, _ = blocks.peek(cal)
             partner = w.pi[i, PARTNER]
-            hint = blocks.runner_up(cal, i, partner, 0)
-            full = blocks.runner_up_exact(cal, i, partner)
+            hint = blocks.runner_up(cal, i, partner)
+            rest = blocks.keys(cal).copy()
+            rest[i] = np.inf
+            if partner >= 0:
+                rest[partner] = np.inf
+            full = int(np.argmin(rest)) if np.isfinite(rest).any() else -1  # ties: lower index
             engine.advance(w, sim.prm, sim.rng, np.inf, 1, 1 << 62, np.inf)
             nxt = blocks.peek(cal)[0]
             hit += nxt == hint
             hit_full += nxt == full
-        out[labels] = (hit / events, hit_full / events, skip)
+        out[labels] = (hit / events, hit_full / events)
     return out
 
 
@@ -261,7 +246,7 @@ def main():
                     help="elastic cases aged for AGE [time]: collisions/s with the aged "
                          "numbering, renumbered, and random labels (best of --repeat)")
     ap.add_argument("--calendar", nargs="+", type=int, metavar="N",
-                    help="ns per event of the tournament tree alone (pop and 1.7 key updates)")
+                    help="ns per event of the event calendar alone (pop and 1.7 key updates)")
     ap.add_argument("--hint-accuracy", nargs="+", metavar="N:ETA",
                     help="elastic cases: how often the next-event prefetch names the next event")
     args = ap.parse_args()
@@ -284,8 +269,8 @@ def main():
         for n, eta in _specs(args.hint_accuracy):
             res = hint_accuracy(n, eta)
             print(f"elastic N = {n} eta = {eta}: next event named by the hint in " + ", ".join(
-                f"{h:.1%} ({labels} labels; full walk {f:.1%}; {skip} levels skipped)"
-                for labels, (h, f, skip) in res.items()), flush=True)
+                f"{h:.1%} ({labels} labels; the second earliest event: {f:.1%})"
+                for labels, (h, f) in res.items()), flush=True)
         return
     if args.random_labels:
         for n, eta in _specs(args.random_labels):

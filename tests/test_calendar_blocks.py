@@ -2,10 +2,12 @@
 
 Both calendars get the same keys and the same updates; at every step the earliest event
 (particle and time) must be the same, ties included (the lower index first), and the block
-calendar's exact runner-up (lists >= nb) must be the second earliest of a naive sort by
-(time, index), passing over an excluded particle. Keys come from a coarse grid (many ties),
-with +inf (nothing scheduled), keys in the past of the current block, keys far beyond the
-ring (the overflow), and rebuilds in between (an epoch rebase shifts every key).
+calendar's runner-up (the engine's next-event hint, which looks into the current block only)
+must be the second earliest of a naive sort by (time, index), passing over an excluded
+particle, or none when that one is in a later block. Keys come from a coarse grid (many
+ties), with +inf (nothing scheduled), keys in the past of the current block, keys far beyond
+the ring (the overflow) and beyond exact block counting, and rebuilds in between (an epoch
+rebase shifts every key).
 """
 
 import numpy as np
@@ -55,8 +57,12 @@ class Pair:
             return -1, np.inf
         assert (i, t) == (ti, tt) == (order[0], self.keys[order[0]])
         rest = [j for j in order[1:] if j != exclude]
-        second = blocks.runner_up_exact(self.b, i, exclude)
-        assert second == (rest[0] if rest else -1)
+        second = blocks.runner_up(self.b, i, exclude)
+        if second >= 0 or not rest:
+            assert second == (rest[0] if rest else -1)
+        else:  # the second earliest is not in the current block
+            b = self.b
+            assert (self.keys[rest[0]] - b[blocks.T0]) * b[blocks.INV_W] >= b[blocks.CUR] + 1
         return i, t
 
 
@@ -127,3 +133,14 @@ def test_start_path_clear_updates_rebuild():
     for step in range(3 * n):
         i, t = pair.check_top(int(rng.integers(n)))
         pair.update(i, t + np.round(rng.exponential(1.0) * 8) / 8)
+
+
+def test_keys_beyond_exact_block_counting():
+    """Keys whose block number passes 2^52 (no longer counted exactly in a float) wait in the
+    overflow; when only they are left, the calendar rebuilds itself around them
+    (blocks._skip_to_overflow). Here they are all equal after rounding: ties by index."""
+    n = 40
+    pair = Pair(np.linspace(0.0, 1.0, n), blocks.PER_BLOCK, blocks.HORIZON)
+    for step in range(8 * n):
+        i, t = pair.check_top(step % n)
+        pair.update(i, t + (1e20 if step % 3 else 0.01))

@@ -51,7 +51,7 @@ def test_stamp_changes_with_any_kernel_file(tmp_path):
     shutil.copytree(_jit.KERNEL_DIR, src, ignore=shutil.ignore_patterns("__pycache__"))
     base = _jit.sources_stamp(src)
     assert base == _jit.sources_stamp(_jit.KERNEL_DIR)
-    for f in ("cells.py", "dynamics.py", "calendar.py"):
+    for f in ("cells.py", "dynamics.py", "blocks.py"):
         path = src / f
         text = path.read_text()
         path.write_text(text + "\n# edited\n")

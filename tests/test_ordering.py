@@ -92,7 +92,6 @@ def test_prefetch_changes_nothing_but_speed():
     """Cache prefetches (Params.prefetch, layout.prefetch_level) are hints to the CPU only: a
     driven run with the intruder (kicks, force kicks, the large particle's window) is bit for
     bit the same at every prefetch level."""
-    # N = 1200: P = 2048 leaves, so the next-event hint skips a tree level (calendar.hint_skip)
     cfg = {"system": {"n": 1200, "packing_fraction": 0.6}, "run": {"seed": 7},
            "dynamics": {"restitution": 0.8, "friction": 0.5},
            "intruder": {"enabled": True, "force": 5.0, "force_model": "kicks"}}
@@ -134,74 +133,3 @@ def test_prefetch_leaves_the_compression_unchanged(monkeypatch):
         states.append(start_state(cfg, np.random.default_rng(4)))
     assert np.array_equal(states[0].positions, states[1].positions)
     assert np.array_equal(states[0].velocities, states[1].velocities)
-
-
-def _runner_up_reference(keys, p, i, skip, exclude):
-    """calendar.runner_up from the leaves: the subtrees hanging off i's path above height
-    skip, each reduced with numpy (its earliest key, lowest index on ties, as the tree);
-    the earliest of those whose earliest particle is not ``exclude``."""
-    n = len(keys)
-    padded = np.full(p, np.inf)
-    padded[:n] = keys
-    best, who = np.inf, -1
-    k = (p + i) >> skip
-    height = skip
-    while k > 1:
-        sib = k ^ 1
-        lo = (sib << height) - p
-        sub = padded[lo:lo + (1 << height)]
-        j = lo + int(np.argmin(sub))
-        if sub.min() < best and j != exclude:
-            best, who = sub.min(), j
-        k >>= 1
-        height += 1
-    return who
-
-
-@pytest.mark.parametrize("n, skip", [(1, 0), (2, 0), (7, 0), (1000, 0), (1025, 0), (7, 2),
-                                     (1025, 4)])
-def test_calendar_runner_up_is_the_second_earliest_event(n, skip):
-    """calendar.runner_up (whose disk the engine prefetches from level 1 on) against a sort
-    of the keys: the earliest event other than the root's (skip = 0), or outside the root's
-    subtree of 2^skip leaves; -1 when there is none; also after key updates, and with
-    unscheduled (+inf) particles. With a particle excluded (the engine: the root's partner),
-    against the same walk done on the leaves with numpy."""
-    from evmd.kernels import calendar
-
-    p = calendar.tree_size(n) // 2
-    rng = np.random.default_rng(n)
-    keys = rng.random(n)
-    keys[rng.random(n) < 0.2] = np.inf
-    cal = calendar.new(n)
-    for i, k in enumerate(keys):
-        calendar.set_leaf(cal, i, k)
-    calendar.build(cal, n)
-    for _ in range(50):
-        i, t = calendar.top(cal)
-        finite = np.flatnonzero(np.isfinite(keys))
-        if finite.size:
-            assert i == finite[np.argmin(keys[finite])] and t == keys[i]
-        first = (((p + i) >> skip) << skip) - p  # leaves of the root's subtree left out
-        left_out = (np.arange(n) >= first) & (np.arange(n) < first + (1 << skip))
-        rest = np.where(left_out, np.inf, keys)
-        expected = int(np.argmin(rest)) if np.isfinite(rest).any() else -1
-        assert calendar.runner_up(cal, i, skip, -1) == expected
-        assert _runner_up_reference(keys, p, i, skip, -1) == expected
-        if expected >= 0:
-            got = calendar.runner_up(cal, i, skip, expected)
-            assert got != expected
-            assert got == _runner_up_reference(keys, p, i, skip, expected)
-        j = int(rng.integers(n))
-        keys[j] = rng.random() if rng.random() < 0.9 else np.inf
-        calendar.update(cal, j, keys[j])
-
-
-def test_calendar_hint_walks_the_top_levels():
-    """hint_skip leaves HINT_LEVELS levels to walk: none skipped up to 2^HINT_LEVELS leaves,
-    8 of the 18 at N = 200000 (P = 2^18)."""
-    from evmd.kernels import calendar
-
-    h = calendar.HINT_LEVELS
-    assert calendar.hint_skip(calendar.new(1 << h)) == 0
-    assert calendar.hint_skip(calendar.new((1 << h) + 1)) == 1
-    assert calendar.hint_skip(calendar.new(200_000)) == 18 - h

@@ -1,6 +1,7 @@
 """Event calendar (issue 15): the current time block scanned for its earliest key, unsorted
 lists for the later blocks and an overflow list (the referee's scheme, written anew, with the
-referee's search tree of the current block replaced by a scan of its few keys).
+referee's search tree of the current block replaced by a scan of its few keys, which was
+faster in the engine: docs/performance.md).
 
 One event per particle, key ``key[i]`` (+inf: nothing scheduled). Time is cut into blocks
 of width w from an origin t0 fixed at the last ``rebuild``: the block of a key k is
@@ -8,31 +9,29 @@ floor((k - t0) / w), computed as ``(k - t0) * inv_w``, a function of k alone tha
 decreases with k (so the order of blocks never contradicts the order of keys, whatever the
 block was when a key was filed). With ``cur`` the current block:
 
-* keys in blocks <= cur sit in the current block's unsorted list (WHERE = TREE), which
-  ``top`` scans for the least (key, index) lexicographically, so that ties go to the lower
-  index as in the tournament tree (calendar.py): the two calendars pop the same particles in
-  the same order. (A binary search tree of the current block, as the referee has, was
-  measured first: 4-5% slower in the engine than this scan of ~PER_BLOCK keys, its inserts
-  a chain of unpredictable branches; its code is in commit 9ae121d.)
+* keys in blocks <= cur sit in the current block's unsorted list (WHERE = CURRENT), which
+  ``top`` scans for the least (key, index) lexicographically: the earliest event, ties to
+  the lower index (the order of a tournament tree whose left child wins ties, calendar.py);
 * keys in blocks cur+1 .. cur+nb-1 sit in doubly linked, unsorted lists, one per block, in a
   ring of nb heads (block b at heads[b % nb]);
 * later keys sit in one overflow list (heads[nb]), filed again each time the ring turns
   (cur % nb == 0).
 
-``top`` scans the current list; when it is empty it moves on to the next block (whose list
-becomes the current one). An update is a removal and an insertion, O(1); a pop costs a scan
-of the current block (about PER_BLOCK keys).
+Every key in the current list precedes every key elsewhere, so the pop order depends on the
+keys alone, not on when or where they were filed (a restored or a rebuilt calendar pops
+alike). ``top`` scans the current list; when it is empty it moves on to the next block
+(whose list becomes the current one). An update is a removal and an insertion, O(1); a pop
+costs a scan of the current block (about PER_BLOCK keys).
 
-The calendar is one flat float64 array ``cal`` (World.cal; no jitclass, and one array to
-pass to a kernel, as the tournament tree was: a tuple of arrays passed to a kernel that is
-not inlined goes on the stack member by member, measured as a loss): a header
-[N, T0, INV_W, CUR, NB, NFIN, CAP, LO, NOVF] (counters as exact floats; NOVF the keys in
-the overflow), the keys at cal[KEYS + i] (row N unused, -inf), and from cal[LO] on an int32
-view ``lk`` (``_links``) with a 16-byte row [LEFT, RIGHT, PARENT (unused), WHERE] per
+The calendar is one flat float64 array ``cal`` (World.cal; one array to pass to a kernel: a
+tuple of arrays passed to a kernel that is not inlined goes on the stack member by member,
+measured as a loss): a header [N, T0, INV_W, CUR, NB, NFIN, CAP, LO, NOVF] (counters as
+exact floats; NOVF the keys in the overflow), the keys at cal[KEYS + i], and from cal[LO] on
+an int32 view ``lk`` (``_links``) with a 16-byte row [LEFT, RIGHT, (padding), WHERE] per
 particle at lk[4 i] (LEFT/RIGHT: previous and next in the particle's list), then the CAP + 1
-heads of the ring and the overflow (lk[4 (N + 1) + b]) and the current block's head. WHERE
-is TREE (the current block), NONE, a ring slot 0..nb-1 or nb (the overflow). 26 bytes per
-particle (the tournament tree: 33-64).
+heads of the ring and the overflow (lk[4 N + b]) and the current block's head
+(lk[4 N + CAP + 1]). WHERE is CURRENT, NONE (no finite key), a ring slot 0..nb-1 or nb (the
+overflow). 26 bytes per particle.
 
 Block width (``rebuild``): the pop rate right after the rebuild is the density of keys
 just above the earliest one, estimated from the lower quartile q of (key - earliest key)
@@ -49,11 +48,11 @@ import numpy as np
 
 from ._jit import kernel, prefetch_row
 
-LEFT, RIGHT, PARENT, WHERE = 0, 1, 2, 3
-TREE, NONE = -1, -2
+LEFT, RIGHT, WHERE = 0, 1, 3  # fields of a particle's link row (2: padding to 16 bytes)
+CURRENT, NONE = -1, -2  # WHERE besides a ring slot
 N_, T0, INV_W, CUR, NB, NFIN, CAP, LO, NOVF = 0, 1, 2, 3, 4, 5, 6, 7, 8  # header of cal
 KEYS = 10
-DEFER = -float(1 << 62)  # CUR before the first rebuild: every key goes to the overflow, O(1)
+DEFER = -float(1 << 62)  # CUR before the first rebuild: every key goes to the overflow
 PER_BLOCK = 4.0   # mean events per block (bench_blocks.py: 4-8 within 5%; engine A/B: 4 >= 8)
 HORIZON = 4.0     # ring span, in mean delays
 
@@ -62,9 +61,9 @@ def size(n, capacity=None):
     """(length of cal, capacity, LO) for n particles."""
     if capacity is None:
         capacity = n // 2 + 1
-    lo = KEYS + n + 1
+    lo = KEYS + n
     lo += lo & 1  # 16-byte link rows: none straddles a cache line
-    return lo + (4 * (n + 1) + capacity + 2 + 1) // 2, capacity, lo  # links, heads, current
+    return lo + (4 * n + capacity + 2 + 1) // 2, capacity, lo  # links, heads, current
 
 
 def new(n, capacity=None):
@@ -88,6 +87,18 @@ def _links(cal):
 
 
 @kernel(inline=True)
+def _heads(cal):
+    """Index in lk of the ring's head 0 (the overflow's is at + NB)."""
+    return 4 * int(cal[N_])
+
+
+@kernel(inline=True)
+def _current(cal):
+    """Index in lk of the current block's head."""
+    return 4 * int(cal[N_]) + int(cal[CAP]) + 1
+
+
+@kernel(inline=True)
 def _less(cal, a, b):
     ka = cal[KEYS + a]
     kb = cal[KEYS + b]
@@ -95,56 +106,45 @@ def _less(cal, a, b):
 
 
 @kernel(inline=True)
-def _cur_insert(lk, cal, i):
-    """Put i into the current block's list (unsorted; ``top`` scans it)."""
-    hb = 4 * (int(cal[N_]) + 1) + int(cal[CAP]) + 1  # the current block's head
-    h = lk[hb]
+def _link(lk, h, i, where):
+    """Put i at the front of the list whose head is lk[h]."""
+    first = lk[h]
     lk[4 * i + LEFT] = -1
-    lk[4 * i + RIGHT] = h
-    lk[4 * i + WHERE] = TREE
-    if h >= 0:
-        lk[4 * h + LEFT] = i
-    lk[hb] = i
+    lk[4 * i + RIGHT] = first
+    lk[4 * i + WHERE] = where
+    if first >= 0:
+        lk[4 * first + LEFT] = i
+    lk[h] = i
 
 
 @kernel(inline=True)
-def _link(lk, hb, i, slot):
-    h = lk[hb + slot]
-    lk[4 * i + LEFT] = -1
-    lk[4 * i + RIGHT] = h
-    lk[4 * i + WHERE] = slot
-    if h >= 0:
-        lk[4 * h + LEFT] = i
-    lk[hb + slot] = i
-
-
-@kernel(inline=True)
-def _unlink(lk, hb, i, slot):
+def _unlink(lk, h, i):
+    """Take i out of the list whose head is lk[h]."""
     p = lk[4 * i + LEFT]
     q = lk[4 * i + RIGHT]
     if p >= 0:
         lk[4 * p + RIGHT] = q
     else:
-        lk[hb + slot] = q
+        lk[h] = q
     if q >= 0:
         lk[4 * q + LEFT] = p
 
 
 @kernel(inline=True)
 def _file(lk, cal, i):
-    """Put i (finite key, in no structure) where its block says."""
+    """Put i (finite key, in no list) where its block says."""
     x = (cal[KEYS + i] - cal[T0]) * cal[INV_W]
     cur = cal[CUR]
     nbf = cal[NB]
-    if not (x >= cur + 1.0):  # block <= cur (or NaN): the tree
-        _cur_insert(lk, cal, i)
+    if not (x >= cur + 1.0):  # block <= cur (or NaN): the current block
+        _link(lk, _current(cal), i, CURRENT)
     else:
         nb = int(nbf)
-        hb = 4 * (int(cal[N_]) + 1)
         if x < cur + nbf:
-            _link(lk, hb, i, int(x) % nb)
+            slot = int(x) % nb
+            _link(lk, _heads(cal) + slot, i, slot)
         else:
-            _link(lk, hb, i, nb)
+            _link(lk, _heads(cal) + nb, i, nb)
             cal[NOVF] += 1.0
 
 
@@ -154,10 +154,10 @@ def _remove(lk, cal, i):
     if w == NONE:
         return
     cal[NFIN] -= 1.0
-    if w == TREE:
-        _unlink(lk, 4 * (int(cal[N_]) + 1) + int(cal[CAP]) + 1, i, 0)
+    if w == CURRENT:
+        _unlink(lk, _current(cal), i)
     else:
-        _unlink(lk, 4 * (int(cal[N_]) + 1), i, w)
+        _unlink(lk, _heads(cal) + w, i)
         if w == int(cal[NB]):
             cal[NOVF] -= 1.0
     lk[4 * i + WHERE] = NONE
@@ -176,13 +176,14 @@ def update(cal, i, k):
 
 @kernel
 def _next_block(cal):
-    """Move on to the next block: file the overflow again when the ring turns, then put the
-    block's list into the tree."""
+    """Move on to the next block: file the overflow again when the ring turns, then make
+    the block's list the current one."""
     lk = _links(cal)
     cur = cal[CUR] + 1.0
     cal[CUR] = cur
     nb = int(cal[NB])
-    hb = 4 * (int(cal[N_]) + 1)
+    hb = _heads(cal)
+    hc = _current(cal)
     c = int(cur)
     if c % nb == 0:
         i = lk[hb + nb]
@@ -197,20 +198,19 @@ def _next_block(cal):
     lk[hb + slot] = -1
     while i >= 0:
         nxt = lk[4 * i + RIGHT]
-        _cur_insert(lk, cal, i)
+        _link(lk, hc, i, CURRENT)
         i = nxt
 
 
 @kernel
 def _skip_to_overflow(cal):
-    """With the tree and the ring empty, set CUR to just before the turn of the ring that
-    brings the earliest overflow key in (so that top does not walk empty blocks one by one);
-    if that block is beyond exact float counting, rebuild."""
+    """With the current block and the ring empty, set CUR to just before the turn of the
+    ring that brings the earliest overflow key in (so that top does not walk empty blocks one
+    by one); if that block is beyond exact float counting, rebuild."""
     lk = _links(cal)
     nb = int(cal[NB])
-    hb = 4 * (int(cal[N_]) + 1)
     xmin = np.inf
-    i = lk[hb + nb]
+    i = lk[_heads(cal) + nb]
     while i >= 0:
         xmin = min(xmin, (cal[KEYS + i] - cal[T0]) * cal[INV_W])
         i = lk[4 * i + RIGHT]
@@ -227,7 +227,7 @@ def _skip_to_overflow(cal):
 def top(cal):
     """(index, key) of the earliest event; (-1, inf) if nothing is scheduled."""
     lk = _links(cal)
-    hc = 4 * (int(cal[N_]) + 1) + int(cal[CAP]) + 1
+    hc = _current(cal)
     r = lk[hc]
     while r < 0:
         if cal[NFIN] == 0.0:
@@ -245,49 +245,25 @@ def top(cal):
 
 
 @kernel(inline=True)
-def _list_min(lk, cal, j, exclude, best):
-    while j >= 0:
-        if j != exclude and (best < 0 or _less(cal, j, best)):
-            best = j
-        j = lk[4 * j + RIGHT]
-    return best
-
-
-@kernel(inline=True)
-def runner_up(cal, i, exclude, lists):
-    """The particle of the earliest event other than i (the earliest, just returned by
-    ``top``) and ``exclude``; -1 if none. In the current block first; if it has no other key
-    and ``lists`` > 0, the earliest of the next non-empty block among the next ``lists``
-    (with lists >= nb also the overflow, which may hold keys of the ring's later blocks:
-    then exact)."""
-    if i < 0:
-        return -1
+def runner_up(cal, i, exclude):
+    """The particle of the earliest event in the current block other than i (the earliest,
+    just returned by ``top``) and ``exclude``; -1 if the block holds no other. Since the
+    current block's keys precede all others, a particle returned is the second earliest
+    event, passing over ``exclude`` (the engine's next-event hint: the partner of i, which
+    i's event predicts anew)."""
     lk = _links(cal)
-    s = int(cal[N_])
     x = -1
-    j = lk[4 * (s + 1) + int(cal[CAP]) + 1]
+    j = lk[_current(cal)]
     while j >= 0:
         if j != i and j != exclude and (x < 0 or _less(cal, j, x)):
             x = j
         j = lk[4 * j + RIGHT]
-    if x >= 0 or lists <= 0:
-        return x
-    nb = int(cal[NB])
-    cur = int(cal[CUR])
-    hb = 4 * (s + 1)
-    best = -1
-    for d in range(1, min(lists, nb - 1) + 1):
-        best = _list_min(lk, cal, lk[hb + (cur + d) % nb], exclude, best)
-        if best >= 0:
-            break
-    if lists >= nb:  # the overflow may hold keys of the ring's later blocks
-        best = _list_min(lk, cal, lk[hb + nb], exclude, best)
-    return best
+    return x
 
 
 @kernel
 def rebuild(cal, per_block, horizon):
-    """File every particle anew from its key (its place in the structure ignored: after all
+    """File every particle anew from its key (its place in the lists ignored: after all
     keys changed, e.g. an epoch rebase): origin at the earliest key, block width and ring
     length from the keys (module doc)."""
     lk = _links(cal)
@@ -334,12 +310,9 @@ def rebuild(cal, per_block, horizon):
     cal[NB] = nb
     cal[NFIN] = nfin
     cal[NOVF] = 0.0
-    hb = 4 * (n + 1)
-    for b in range(int(cal[CAP]) + 2):
+    hb = _heads(cal)
+    for b in range(int(cal[CAP]) + 2):  # the ring, the overflow and the current block
         lk[hb + b] = -1
-    for f in range(4):
-        lk[4 * n + f] = -1
-    lk[4 * n + WHERE] = NONE
     for i in range(n):
         if cal[KEYS + i] != np.inf:
             _file(lk, cal, i)
@@ -350,17 +323,16 @@ def rebuild(cal, per_block, horizon):
 @kernel
 def clear(cal):
     """Nothing scheduled; until the next ``rebuild`` every key goes to the overflow list
-    (O(1) per update, so that the start's predictions, one per particle, do not build a
-    search tree of all keys; the start ends with a rebuild)."""
+    (block width and origin are not known yet; the start files its predictions so, then
+    rebuilds)."""
     lk = _links(cal)
     n = int(cal[N_])
-    for i in range(n + 1):
+    for i in range(n):
         for f in range(4):
             lk[4 * i + f] = -1
         lk[4 * i + WHERE] = NONE
         cal[KEYS + i] = np.inf
-    cal[KEYS + n] = -np.inf
-    hb = 4 * (n + 1)
+    hb = _heads(cal)
     for b in range(int(cal[CAP]) + 2):
         lk[hb + b] = -1
     cal[T0] = 0.0
@@ -381,12 +353,6 @@ def set_key_only(cal, i, k):
 def peek(cal):
     """(index, key) of the earliest event (``top`` as a kernel of its own, for Python)."""
     return top(cal)
-
-
-@kernel
-def runner_up_exact(cal, i, exclude):
-    """runner_up over every list (tests)."""
-    return runner_up(cal, i, exclude, 1 << 40)
 
 
 @kernel(inline=True)

@@ -163,10 +163,10 @@ def prefetch_disk(pf, pe, pi, i):
 @kernel
 def prefetch_next_disk(pf, pe, pi, cal, i):
     """Start loading the rows of the disk with the next event, while the event of i (the
-    calendar's earliest) is handled: the runner-up other than i's partner (blocks.runner_up
-    within the current block's tree and the next block), unless i's event schedules an
-    earlier one."""
-    nxt = blocks.runner_up(cal, i, pi[i, PARTNER], 0)
+    calendar's earliest) is handled: the runner-up other than i's partner within the current
+    block (blocks.runner_up; none if the block holds no other), unless i's event schedules
+    an earlier one."""
+    nxt = blocks.runner_up(cal, i, pi[i, PARTNER])
     if nxt >= 0:
         prefetch_disk(pf, pe, pi, nxt)
 

@@ -28,7 +28,7 @@ import numpy as np
 # Version of this layout; stored in checkpoints, which only resume under the same layout.
 # 4: Params.exact_force_x/z (the exact constant force on the large particles).
 # 5: pi PRESSED / PRESSED_HIT and Params.pressed_interval (pressed contacts, exact force).
-# 6: cal is the block calendar (blocks.py), no longer the tournament tree.
+# 6: cal is the block calendar (blocks.py: header, keys, int32 list links), not the tree.
 LAYOUT_VERSION = 6
 
 # --- pf columns (float64, 64-byte rows): everything a neighbour test or a collision reads.
@@ -161,7 +161,7 @@ Params = namedtuple(
                                # contact (the pair would meet again within it) [time]; inf:
                                # the force acts continuously there too (pressed_contacts = "bounce")
         "prefetch",            # cache prefetches (prefetch_level): 0 none, 1 event rows,
-                               # the next event's rows and the calendar path, 2 also cell
+                               # the next event's rows and the calendar rows, 2 also cell
                                # blocks; no effect on results
     ],
 )

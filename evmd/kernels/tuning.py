@@ -1,7 +1,7 @@
 """Machine-dependent speed choices, decided by a short measurement at first use.
 
 The cache prefetch level (``Params.prefetch``: 0 none, 1 the event disks' rows, the next
-event's disk and the calendar path, 2 also the first disk of every scanned cell) changes only
+event's disk and the calendar rows, 2 also the first disk of every scanned cell) changes only
 the speed, never a result (tests/test_ordering.py). Which level pays depends on the CPU and on
 how the World's arrays compare with its caches: on an Intel Xeon (2 MB L2) level 2 lost 1-12%
 up to N = 20000 and gained 13-15% above; on an AMD EPYC the L2-size rule
