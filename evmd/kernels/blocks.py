@@ -351,7 +351,9 @@ def set_key_only(cal, i, k):
 
 @kernel
 def peek(cal):
-    """(index, key) of the earliest event (``top`` as a kernel of its own, for Python)."""
+    """(index, key) of the earliest event (``top`` as a kernel of its own, for Python). Like
+    ``top`` it may move the calendar on to the earliest key's block, as the next pop would:
+    the lists change, the order does not."""
     return top(cal)
 
 
