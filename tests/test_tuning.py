@@ -10,6 +10,7 @@ import pytest
 import evmd
 from evmd.kernels import layout as L
 from evmd.kernels import tuning
+from tests.test_checkpoint import same_bytes
 
 # large enough to be measured on any CPU (World above L2 / 8 for an L2 up to 2 MB)
 CFG = {"system": {"n": 1500, "packing_fraction": 0.6}, "run": {"seed": 3},
@@ -69,8 +70,8 @@ def test_measurement_changes_no_result(fresh_cache, monkeypatch):
 def test_copy_world_is_deep_and_keeps_the_link_view():
     sim = evmd.Simulation({"system": {"n": 200, "packing_fraction": 0.5}, "run": {"seed": 1}})
     w = tuning.copy_world(sim.w)
-    for name in sim.w._fields:  # bytes: pif, a float32 view of integers, holds NaNs
-        assert getattr(w, name).tobytes() == getattr(sim.w, name).tobytes()
+    for name in sim.w._fields:  # bytes: cal's links and pif (float views of integers) hold NaNs
+        assert same_bytes(getattr(w, name), getattr(sim.w, name)), name
     assert np.shares_memory(w.link, w.pf) and not np.shares_memory(w.pf, sim.w.pf)
     assert np.shares_memory(w.pif, w.pi) and not np.shares_memory(w.pi, sim.w.pi)
     w.link[0, L.COUNT] += 1

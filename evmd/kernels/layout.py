@@ -28,7 +28,8 @@ import numpy as np
 # Version of this layout; stored in checkpoints, which only resume under the same layout.
 # 4: Params.exact_force_x/z (the exact constant force on the large particles).
 # 5: pi PRESSED / PRESSED_HIT and Params.pressed_interval (pressed contacts, exact force).
-# 6: neighbour lists (kernels/nlist.py): World.nb, pi NB_* columns, Params.shell.
+# 6: neighbour lists (kernels/nlist.py): World.nb, pi NB_* columns, Params.shell; cal is
+#    the block calendar (blocks.py: header, keys, int32 list links), not the tree.
 LAYOUT_VERSION = 6
 
 # --- pf columns (float64, 64-byte rows): everything a neighbour test or a collision reads.
@@ -90,7 +91,8 @@ World = namedtuple(
         "pf",         # (N, NF) float64 per-particle state (positions, velocities, ...)
         "pe",         # (N, NE) float64 per-particle event times and the mass
         "pi",         # (N, NI) int32 per-particle integers (64-byte rows)
-        "cal",        # (4P,) float64 tournament tree, (time, winner) per node (calendar.py)
+        "cal",        # float64 event calendar: header, keys, int32 links and block-list
+                      # heads (blocks.py), ~26 bytes per particle
         "head",       # (ncx*ncz,) int64 first particle of each cell, -1 if empty
         "link",       # (N, 2) int32 view of pf[:, LINKS]: cell-list link and collision
                       # counter (link_view; rebuilt from pf, not stored in checkpoints)
@@ -171,7 +173,7 @@ Params = namedtuple(
                                # the force acts continuously there too (pressed_contacts = "bounce")
         "shell",               # neighbour lists' shell [R_s] (kernels/nlist.py); 0: cell lists
         "prefetch",            # cache prefetches (prefetch_level): 0 none, 1 event rows,
-                               # the next event's rows and the calendar path, 2 also cell
+                               # the next event's rows and the calendar rows, 2 also cell
                                # blocks; no effect on results
     ],
 )

@@ -35,7 +35,7 @@ import math
 
 import numpy as np
 
-from . import calendar, engine, scheduler
+from . import blocks, engine, scheduler
 from .boundaries import minimum_image
 from .cells import (
     block_of, cell_range, coord_to_cell, insert, remove, scan_block, scan_large, wrap,
@@ -87,7 +87,7 @@ def predict(pf, pe, pi, pif, nb, cal, head, link, large_ids, prm, i, s):
     of its list (a large particle: of its window, _scan_window) and with the large particles,
     and its list expiry."""
     if prm.prefetch >= 1:
-        calendar.prefetch_path(cal, i, 6)  # climbed at the end, by scheduler.set_key
+        blocks.prefetch(cal, i)  # filed at the end, by scheduler.set_key
     best = INF
     bestj = NO_PARTNER
     x = pf[i, X]
