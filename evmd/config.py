@@ -169,8 +169,9 @@ class Run:
     """how the engine finds the disks a disk can hit: "cells" (cell lists and cell-crossing
     events), "lists" (neighbour lists with a shell, rebuilt when a disk leaves its shell;
     not with pair kicks or intruder.force_model = "exact"), "auto" (lists at packing
-    fraction >= 0.6 where they apply, else cells: the faster of the two,
-    docs/performance.md). The same physics either way; trajectories differ in round-off"""
+    fraction >= 0.6 where they apply, except with the intruder's force kicks; else cells:
+    the faster of the two, docs/performance.md). The same physics either way; trajectories
+    differ in round-off"""
     neighbour_shell: Any = "auto"
     """[R_s] the lists' shell: a disk's list holds every disk within R_i + R_j + shell of
     it, and is rebuilt when the disk has moved shell/2; "auto": 1.2 at packing fraction 0.8

@@ -133,6 +133,11 @@ def test_auto_takes_the_lists_in_dense_fluids():
     assert sim.loop.lists and sim.prm.shell == pytest.approx(1.6) == auto_shell(0.7)
     assert sim.derived.neighbour_shell == sim.prm.shell
     assert auto_shell(0.8) == pytest.approx(1.2) and auto_shell(0.3) == 2.0
+    # the intruder's force kicks: cells (faster there); the force-free intruder: lists
+    kicks = {"enabled": True, "force": 5.0, "force_model": "kicks"}
+    assert not Simulation(dict(cfg, intruder=kicks)).loop.lists
+    assert Simulation(dict(cfg, intruder=dict(kicks, force=0.0))).loop.lists
+    assert Simulation(dict(cfg, intruder=kicks, run=lists(1.0))).loop.lists
 
 
 @pytest.mark.parametrize("restitution, friction", [(0.9, 1.0), (0.5, 0.3)])

@@ -127,7 +127,7 @@ def derive(cfg: Config, state: State) -> Derived:
     fluid = state.species != INTRUDER
     r_fluid = float(state.radii[fluid].max()) if fluid.any() else float(state.radii.max())
     box = state.box
-    shell = neighbour_shell(cfg, state, kind, eta, r_fluid)
+    shell = neighbour_shell(cfg, state, kind, eta, r_fluid, math.isfinite(force_dt))
     if shell:
         ncx, ncz, w_min, winx, winz = list_grid(state, r_fluid, shell)
     else:
@@ -159,9 +159,14 @@ def auto_shell(eta: float) -> float:
     return round(min(2.0, max(1.2, 1.2 + 4.0 * (0.8 - eta))), 3)
 
 
-def neighbour_shell(cfg: Config, state: State, kind: str, eta: float, r_fluid: float) -> float:
+def neighbour_shell(cfg: Config, state: State, kind: str, eta: float, r_fluid: float,
+                    force_kicks: bool = False) -> float:
     """run.neighbour_search resolved: the lists' shell [R_s], or 0 for the cell lists.
-    "lists" where they cannot be used is a ConfigError naming why; "auto" then takes cells."""
+    "lists" where they cannot be used is a ConfigError naming why; "auto" then takes cells,
+    and also below LIST_MIN_ETA and with force kicks on the intruder (``force_kicks``: most
+    events are then the intruder's kicks, whose prediction scans its window of centre cells,
+    about twice the disks of the cells' window: the cells are faster there,
+    docs/performance.md)."""
     want = cfg.run.neighbour_search
     if want == "cells":
         return 0.0
@@ -179,7 +184,7 @@ def neighbour_shell(cfg: Config, state: State, kind: str, eta: float, r_fluid: f
             raise ConfigError(f'run.neighbour_search = "lists" is not possible here: {why}; '
                               f'use "cells" or "auto"')
         return 0.0
-    if want == "auto" and eta < LIST_MIN_ETA:
+    if want == "auto" and (eta < LIST_MIN_ETA or force_kicks):
         return 0.0
     return shell
 
