@@ -101,7 +101,8 @@ def main():
     ap.add_argument("--force", type=float, default=0.0, help="pull an intruder with this force "
                     "(periodic-x, aspect ratio 1:2)")
     ap.add_argument("--force-model", default="exact", choices=("exact", "kicks"))
-    ap.add_argument("--function", default="predict", help="kernel to annotate")
+    ap.add_argument("--function", default="predict",
+                    help="kernel to annotate: a name (the one with most samples) or module.name")
     ap.add_argument("--top", type=int, default=15, help="instructions to show")
     ap.add_argument("--context", type=int, default=0,
                     help="also show this many instructions before each of the 3 hottest")
@@ -137,7 +138,8 @@ def main():
         print(f"\n{total} samples in evmd kernels ({len(ips)} in all, compilation included)")
         for name, k in per.most_common(10):
             print(f"  {100 * k / total:5.1f}%  {_pretty(name)}")
-        target = [t for t in syms if _pretty(t[2]).endswith("." + args.function)]
+        target = [t for t in syms if _pretty(t[2]) == args.function
+                  or _pretty(t[2]).endswith("." + args.function)]
         if not target:
             return
         a, s, name, path = max(target, key=lambda t: per[t[2]])
