@@ -67,9 +67,17 @@ def main():
     ap.add_argument("kind", choices=["driven", "production"])
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--events", type=float, default=3e6)
+    ap.add_argument("--cases", nargs="+", metavar="N:ETA",
+                    help="cases (default 2000:0.7 2000:0.8 20000:0.7 20000:0.8); the shell is "
+                         "the auto shell of ETA")
     args = ap.parse_args()
+    cases = CASES
+    if args.cases:
+        from evmd.model.setup import auto_shell
+        cases = [(int(c.split(":")[0]), float(c.split(":")[1]),
+                  f"{auto_shell(float(c.split(':')[1])):g}") for c in args.cases]
     print(f"# {args.kind}, CPU: {_cpu()}", flush=True)
-    for n, eta, shell in CASES:
+    for n, eta, shell in cases:
         for r in range(args.rounds):
             sides = [("cells", "", "kicks"), ("lists", shell, "kicks")]
             if args.kind == "production":

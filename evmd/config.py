@@ -169,7 +169,7 @@ class Run:
     """how the engine finds the disks a disk can hit: "cells" (cell lists and cell-crossing
     events), "lists" (neighbour lists with a shell, rebuilt when a disk leaves its shell;
     not with pair kicks or intruder.force_model = "exact"), "auto" (lists at packing
-    fraction >= 0.6 where they apply, except with the intruder's force kicks; else cells:
+    fraction >= 0.6 where they apply, >= 0.75 with the intruder's force kicks; else cells:
     the faster of the two, docs/performance.md). The same physics either way; trajectories
     differ in round-off"""
     neighbour_shell: Any = "auto"

@@ -9,6 +9,7 @@ from scipy.spatial import cKDTree
 from tests import test_engine_exact
 from tests.conftest import KernelStepper, make_sim
 from evmd.kernels import layout as L
+from evmd.kernels import nlist
 from tests.naive_edmd import NaiveSystem
 from tests.test_engine_exact import _random_small_system
 
@@ -133,9 +134,11 @@ def test_auto_takes_the_lists_in_dense_fluids():
     assert sim.loop.lists and sim.prm.shell == pytest.approx(1.6) == auto_shell(0.7)
     assert sim.derived.neighbour_shell == sim.prm.shell
     assert auto_shell(0.8) == pytest.approx(1.2) and auto_shell(0.3) == 2.0
-    # the intruder's force kicks: cells (faster there); the force-free intruder: lists
+    # the intruder's force kicks: cells below eta 0.75 (faster there); force-free: lists
     kicks = {"enabled": True, "force": 5.0, "force_model": "kicks"}
     assert not Simulation(dict(cfg, intruder=kicks)).loop.lists
+    dense = dict(cfg, system=dict(cfg["system"], packing_fraction=0.78))
+    assert Simulation(dict(dense, intruder=kicks)).loop.lists
     assert Simulation(dict(cfg, intruder=dict(kicks, force=0.0))).loop.lists
     assert Simulation(dict(cfg, intruder=kicks, run=lists(1.0))).loop.lists
 
@@ -208,3 +211,48 @@ def test_driven_pulled_intruder_on_the_lists_follows_the_cell_engine(rng):
     d = (a.positions + a.image * box) - (b.positions + b.image * box)
     assert np.abs(d).max() < 1e-8
     assert np.abs(a.velocities - b.velocities).max() < 1e-8
+
+
+def _naive_lists(sim):
+    """Every disk's and large particle's list from the stored float32 centres and radii, with
+    nlist._in_reach's arithmetic in numpy (the same IEEE operations in the same order)."""
+    w, prm = sim.w, sim.prm
+    c = w.pif[:, [L.NB_CX, L.NB_CZ]].astype(np.float64)
+    r = w.pif[:, L.NB_R]
+    d = c[:, None, :] - c[None, :, :]
+    for axis, length, periodic in ((0, prm.lx, prm.periodic_x), (1, prm.lz, prm.periodic_z)):
+        if periodic:
+            x = d[..., axis]
+            x[x > 0.5 * length] -= length
+            x[x < -0.5 * length] += length
+    rc = ((r.astype(np.float64)[:, None] + prm.shell) + nlist.SLACK) + r[None, :]
+    near = (d[..., 0] ** 2 + d[..., 1] ** 2) < rc * rc
+    np.fill_diagonal(near, False)
+    large = w.pi[:, L.LARGE] != 0
+    near[np.ix_(large, large)] = False  # large particles test each other directly
+    return near, large
+
+
+def test_lists_hold_exactly_the_disks_in_reach(rng):
+    """After a run with expiries of disks and of the pulled intruder: each disk's list (and the
+    intruder's own list) is the set of disks whose centres are within R_i + R_j + shell, each
+    disk within shell/2 of its centre, and the lists are symmetric."""
+    st = _random_small_system(rng, 200, "periodic-x", True, 0.45)
+    sim = make_sim(st, restitution=0.9, friction=1.0, seed=5, driving={"kind": "auto"},
+                   intruder={"enabled": True, "force": 20.0, "force_model": "kicks"},
+                   run=lists(0.6))
+    sim.run(duration=2.0)
+    assert sim.counters["list_expiries"] > 500 and sim.counters["list_shrinks"] == 0
+    w = sim.w
+    near, large = _naive_lists(sim)
+    pos = w.pf[:, L.X:L.Z + 1]
+    off = pos - w.pif[:, [L.NB_CX, L.NB_CZ]]
+    assert np.hypot(off[:, 0], off[:, 1]).max() <= 0.5 * sim.prm.shell * (1 + 1e-9)
+    for i in np.flatnonzero(~large):
+        got = set(w.nb[i, :w.pi[i, L.NB_COUNT]].tolist())
+        assert got == set(np.flatnonzero(near[i] & ~large).tolist()), i
+    (j,) = np.flatnonzero(large)
+    got = w.nbl[0, 1:1 + w.nbl[0, 0]]
+    assert len(got) == len(set(got.tolist()))  # no disk twice
+    assert set(got.tolist()) == set(np.flatnonzero(near[j]).tolist())
+    assert len(got) > 0

@@ -28,7 +28,7 @@ import numpy as np
 # Version of this layout; stored in checkpoints, which only resume under the same layout.
 # 4: Params.exact_force_x/z (the exact constant force on the large particles).
 # 5: pi PRESSED / PRESSED_HIT and Params.pressed_interval (pressed contacts, exact force).
-# 6: neighbour lists (kernels/nlist.py): World.nb, pi NB_* columns, Params.shell; cal is
+# 6: neighbour lists (kernels/nlist.py): World.nb, nbl, pi NB_* columns, Params.shell; cal is
 #    the block calendar (blocks.py: header, keys, int32 list links), not the tree.
 LAYOUT_VERSION = 6
 
@@ -103,6 +103,8 @@ World = namedtuple(
         "pairs",      # (N_SPECIES, N_SPECIES) int64 collisions per species pair (a <= b)
         "nb",         # (N, capacity) int32 neighbour lists (kernels/nlist.py); (N, 0) with
                       # the cell lists
+        "nbl",        # (K, 1 + capacity) int32 the large particles' lists, in large_ids'
+                      # order: count, then entries (nlist.py); (K, 0) with the cell lists
         "pif",        # (N, NI) float32 view of pi (the lists' centres and radii; not stored)
     ],
 )
@@ -137,7 +139,7 @@ def new_link(pf):
 WORLD_DTYPES = {
     "pf": np.float64, "pe": np.float64, "pi": np.int32, "cal": np.float64, "head": np.int64,
     "link": np.int32, "large_ids": np.int64, "force": np.float64, "counters": np.int64,
-    "accum": np.float64, "pairs": np.int64, "nb": np.int32, "pif": np.float32,
+    "accum": np.float64, "pairs": np.int64, "nb": np.int32, "nbl": np.int32, "pif": np.float32,
 }
 
 # World arrays a checkpoint does not store, with how to make each from the stored ones:

@@ -17,10 +17,12 @@ pair kicks or the exact force, which stay on the cells.
   CELL), then it is predicted;
 * a prediction scans the list (dynamics.pair_ds: the early-exit pair test) and stores the
   expiry time; there are no cell-crossing events;
-* large particles (the intruder) are in no list and not in the centre grid: every
-  prediction tests them (cells.scan_large), and theirs scans the centre cells within
-  Params.winx/winz of their own centre (every disk that can reach them before one of the
-  two leaves its circle, R_0 + R_max + shell), re-centred at their own expiry;
+* large particles (the intruder) are in no disk's list and not in the centre grid: every
+  prediction tests them (cells.scan_large). Each has a list of its own (World.nbl: the
+  disks whose centres are within R_0 + R_j + shell of its centre), which its prediction
+  scans: built from the centre cells within Params.winx/winz of its centre at its own
+  expiry, and kept by the disks, which leave it and join it at their expiries. So the
+  intruder's many events under force kicks test ~10-20 disks, not a window of centre cells;
 * a full list (capacity nb.shape[1]) sets counters[C_LIST_FULL]; the loop halts before the
   next event (ST_LIST_FULL) and EventLoop synchronises, makes the shell 10% smaller and
   starts again (``restart_smaller``).
@@ -37,9 +39,7 @@ import numpy as np
 
 from . import blocks, engine, scheduler
 from .boundaries import minimum_image
-from .cells import (
-    block_of, cell_range, coord_to_cell, insert, remove, scan_block, scan_large, wrap,
-)
+from .cells import block_of, coord_to_cell, insert, remove, scan_large, wrap
 from .dynamics import event_s, pair_ds, stream, t_of_s, wall_contact_ds
 from .layout import (
     C_LIST_EXPIRIES, C_LIST_FULL, C_LIST_SHRINKS, CELL, CROSS_S, IMAGE_X, IMAGE_Z, LARGE,
@@ -73,19 +73,95 @@ def _expiry_ds(dx, dz, ux, uz, delta):
 
 
 @kernel(inline=True)
-def _scan_window(pf, pi, head, prm, i, s, best, bestj):
-    """Earliest contact of large particle i (in no list and not in the centre grid) with the
-    disks whose centres lie in the centre cells within prm.winx/winz of its own centre's."""
+def _large_index(large_ids, j):
+    """Row of large particle j in nbl (large_ids' order)."""
+    for k in range(len(large_ids)):
+        if large_ids[k] == j:
+            return k
+    return -1
+
+
+@kernel(inline=True)
+def _in_reach(pif, prm, i, j):
+    """Whether the circles of radius R + shell/2 around the centres of i and j overlap:
+    |c_i - c_j| < R_i + R_j + shell (j is then in i's list and i in j's)."""
+    dx = minimum_image(np.float64(pif[i, NB_CX]) - pif[j, NB_CX], prm.lx, prm.periodic_x)
+    dz = minimum_image(np.float64(pif[i, NB_CZ]) - pif[j, NB_CZ], prm.lz, prm.periodic_z)
+    rc = np.float64(pif[i, NB_R]) + prm.shell + SLACK + pif[j, NB_R]
+    return dx * dx + dz * dz < rc * rc
+
+
+@kernel(inline=True)
+def _each_in_reach(pi, pif, head, prm, i, visit, ctx):
+    """visit(ctx, i, j) for every disk j of the centre cells of i's block (block_of: the 3 x 3
+    cells, a large particle's window) whose centre is in reach of i's (_in_reach), in the
+    grid's order; stops with False as soon as a visit returns False (a full list)."""
     xlo, xhi, xw, zlo, zhi, zw = block_of(pi, prm, i)
-    return scan_block(pf, pi, head, pi, NB_NXT, prm, i, s, xlo, xhi, xw, zlo, zhi, zw, best,
-                      bestj, pair_ds)
+    for kz in range(zlo, zhi + 1):
+        cz = wrap(kz, prm.ncz) if zw else kz
+        for kx in range(xlo, xhi + 1):
+            cx = wrap(kx, prm.ncx) if xw else kx
+            j = head[cx + prm.ncx * cz]
+            while j >= 0:
+                if j != i and _in_reach(pif, prm, i, j):
+                    if not visit(ctx, i, j):
+                        return False
+                j = pi[j, NB_NXT]
+    return True
+
+
+@kernel(inline=True)
+def _append_large(ctx, i, j):
+    """Append disk j to large particle i's list (ctx: nbl and i's row k). False if full."""
+    nbl, k = ctx
+    c = nbl[k, 0]
+    if c >= nbl.shape[1] - 1:
+        return False
+    nbl[k, c + 1] = j
+    nbl[k, 0] = c + 1
+    return True
+
+
+@kernel(inline=True)
+def _build_large(pi, pif, nbl, head, prm, k, j):
+    """The list of large particle j (row k of nbl): every disk of the centre cells within
+    prm.winx/winz of j's centre cell (R_j + R_max + shell) in reach. False if it is full."""
+    nbl[k, 0] = 0
+    return _each_in_reach(pi, pif, head, prm, j, _append_large, (nbl, k))
+
+
+@kernel(inline=True)
+def _leave_large(nbl, i):
+    """Take disk i out of every large particle's list."""
+    for k in range(nbl.shape[0]):
+        c = nbl[k, 0]
+        for q in range(1, c + 1):
+            if nbl[k, q] == i:
+                nbl[k, q] = nbl[k, c]
+                nbl[k, 0] = c - 1
+                break
+
+
+@kernel(inline=True)
+def _join_large(pif, nbl, large_ids, prm, i):
+    """Put disk i (re-centred) into the list of every large particle in reach. False if one
+    is full."""
+    cap = nbl.shape[1] - 1
+    for k in range(len(large_ids)):
+        if _in_reach(pif, prm, i, large_ids[k]):
+            c = nbl[k, 0]
+            if c >= cap:
+                return False
+            nbl[k, c + 1] = i
+            nbl[k, 0] = c + 1
+    return True
 
 
 @kernel
-def predict(pf, pe, pi, pif, nb, cal, head, link, large_ids, prm, i, s):
+def predict(pf, pe, pi, pif, nb, nbl, cal, head, link, large_ids, prm, i, s):
     """All events of particle i (streamed to s): walls, its earliest contact with the disks
-    of its list (a large particle: of its window, _scan_window) and with the large particles,
-    and its list expiry."""
+    of its list (a large particle: of its own list in nbl) and with the large particles, and
+    its list expiry."""
     if prm.prefetch >= 1:
         blocks.prefetch(cal, i)  # filed at the end, by scheduler.set_key
     best = INF
@@ -106,7 +182,13 @@ def predict(pf, pe, pi, pif, nb, cal, head, link, large_ids, prm, i, s):
             best = ds
             bestj = WALL_ZLO if uz < 0.0 else WALL_ZHI
     if pi[i, LARGE] != 0:
-        best, bestj = _scan_window(pf, pi, head, prm, i, s, best, bestj)
+        k = _large_index(large_ids, i)
+        for q in range(1, nbl[k, 0] + 1):
+            j = nbl[k, q]
+            d = pair_ds(pf, prm, j, s, x, z, ux, uz, r, best)
+            if d < best:
+                best = d
+                bestj = j
     else:
         for k in range(pi[i, NB_COUNT]):
             j = nb[i, k]
@@ -152,45 +234,36 @@ def _set_centre(pf, pi, pif, prm, i):
 
 
 @kernel(inline=True)
-def _add_pairs(pi, pif, nb, head, prm, i, only_higher):
-    """Append to i's list (and i to theirs) every disk of the 3 x 3 centre cells around i's
-    whose centre lies within R_i + R_j + shell of c_i (only j > i if only_higher: the start,
-    where every pair is met from its lower member). False if a list would overflow."""
-    cap = nb.shape[1]
-    c = pi[i, CELL]
-    xlo, xhi, xw = cell_range(c % prm.ncx, 1, prm.ncx, prm.periodic_x)
-    zlo, zhi, zw = cell_range(c // prm.ncx, 1, prm.ncz, prm.periodic_z)
-    cix = np.float64(pif[i, NB_CX])
-    ciz = np.float64(pif[i, NB_CZ])
-    ri = np.float64(pif[i, NB_R]) + prm.shell + SLACK
-    for kz in range(zlo, zhi + 1):
-        cz = wrap(kz, prm.ncz) if zw else kz
-        for kx in range(xlo, xhi + 1):
-            cx = wrap(kx, prm.ncx) if xw else kx
-            j = head[cx + prm.ncx * cz]
-            while j >= 0:
-                if j != i and (j > i or not only_higher):
-                    dx = minimum_image(cix - pif[j, NB_CX], prm.lx, prm.periodic_x)
-                    dz = minimum_image(ciz - pif[j, NB_CZ], prm.lz, prm.periodic_z)
-                    rc = ri + pif[j, NB_R]
-                    if dx * dx + dz * dz < rc * rc:
-                        ni = pi[i, NB_COUNT]
-                        nj = pi[j, NB_COUNT]
-                        if ni >= cap or nj >= cap:
-                            return False
-                        nb[i, ni] = j
-                        pi[i, NB_COUNT] = ni + 1
-                        nb[j, nj] = i
-                        pi[j, NB_COUNT] = nj + 1
-                j = pi[j, NB_NXT]
+def _append_pair(ctx, i, j):
+    """Append j to i's list and i to j's (ctx: pi, nb, only_higher: then only j > i, the
+    start, where every pair is met from its lower member). False if a list is full."""
+    pi, nb, only_higher = ctx
+    if only_higher and j < i:
+        return True
+    ni = pi[i, NB_COUNT]
+    nj = pi[j, NB_COUNT]
+    if ni >= nb.shape[1] or nj >= nb.shape[1]:
+        return False
+    nb[i, ni] = j
+    pi[i, NB_COUNT] = ni + 1
+    nb[j, nj] = i
+    pi[j, NB_COUNT] = nj + 1
     return True
 
 
+@kernel(inline=True)
+def _add_pairs(pi, pif, nb, head, prm, i, only_higher):
+    """Append to i's list (and i to theirs) every disk of the 3 x 3 centre cells around i's
+    whose centre lies within R_i + R_j + shell of c_i. False if a list would overflow."""
+    return _each_in_reach(pi, pif, head, prm, i, _append_pair, (pi, nb, only_higher))
+
+
 @kernel
-def rebuild(pf, pi, pif, nb, head, prm, i):
+def rebuild(pf, pi, pif, nb, nbl, head, large_ids, prm, i):
     """Disk i (streamed) has reached the edge of its circle: drop it from its neighbours'
-    lists, re-centre it, move it in the centre grid, and find its new list. False on
-    overflow."""
+    lists (the large particles' too), re-centre it, move it in the centre grid, and find its
+    new list (and the large particles' lists it joins). False on overflow."""
+    _leave_large(nbl, i)
     for k in range(pi[i, NB_COUNT]):
         j = nb[i, k]
         m = pi[j, NB_COUNT] - 1
@@ -205,7 +278,9 @@ def rebuild(pf, pi, pif, nb, head, prm, i):
     if c != pi[i, CELL]:
         remove(pi, head, pi, NB_NXT, i)
         insert(pi, head, pi, NB_NXT, i, c)
-    return _add_pairs(pi, pif, nb, head, prm, i, False)
+    if not _add_pairs(pi, pif, nb, head, prm, i, False):
+        return False
+    return _join_large(pif, nbl, large_ids, prm, i)
 
 
 # ----------------------------------------------------------------------------- on the scheduler
@@ -213,7 +288,8 @@ def rebuild(pf, pi, pif, nb, head, prm, i):
 # cell crossing.
 @kernel(inline=True)
 def _predict_w(w, prm, i, s):
-    predict(w.pf, w.pe, w.pi, w.pif, w.nb, w.cal, w.head, w.link, w.large_ids, prm, i, s)
+    predict(w.pf, w.pe, w.pi, w.pif, w.nb, w.nbl, w.cal, w.head, w.link, w.large_ids, prm,
+            i, s)
 
 
 @kernel(inline=True)
@@ -222,10 +298,12 @@ def _expiry(w, prm, i, s):
     counters[C_LIST_FULL], on which the loop halts before the next event."""
     stream(w.pf, i, s)
     w.counters[C_LIST_EXPIRIES] += 1
-    if w.pi[i, LARGE] != 0:  # in no list: a new centre for its window
+    if w.pi[i, LARGE] != 0:  # in no disk's list: a new centre and its own list
         _set_centre(w.pf, w.pi, w.pif, prm, i)
         w.pi[i, CELL] = _centre_cell(w.pif, prm, i)
-    elif not rebuild(w.pf, w.pi, w.pif, w.nb, w.head, prm, i):
+        if not _build_large(w.pi, w.pif, w.nbl, w.head, prm, _large_index(w.large_ids, i), i):
+            w.counters[C_LIST_FULL] = 1
+    elif not rebuild(w.pf, w.pi, w.pif, w.nb, w.nbl, w.head, w.large_ids, prm, i):
         w.counters[C_LIST_FULL] = 1
     _predict_w(w, prm, i, s)
 
@@ -259,7 +337,11 @@ def _build_lists(w, prm):
     for i in range(n):
         if pi[i, LARGE] == 0 and not _add_pairs(pi, pif, w.nb, head, prm, i, True):
             w.counters[C_LIST_FULL] = 1
-            break
+            return
+    for k in range(len(w.large_ids)):
+        if not _build_large(pi, pif, w.nbl, head, prm, k, w.large_ids[k]):
+            w.counters[C_LIST_FULL] = 1
+            return
 
 
 @kernel(inline=True)

@@ -150,6 +150,20 @@ def derive(cfg: Config, state: State) -> Derived:
 # ----------------------------------------------------------------------------- neighbour lists
 LIST_CAPACITY = 12   # entries per neighbour list (int32): 48 bytes per disk
 LIST_MIN_ETA = 0.6   # "auto": lists from this packing fraction on (docs/performance.md)
+LIST_MIN_ETA_FORCE_KICKS = 0.75  # the same with the intruder's force kicks
+
+
+def large_list_capacity(state: State, shell: float) -> int:
+    """Entries of a large particle's neighbour list (0 without lists or large particles):
+    1.5 x the fluid disks whose centres fit within R_large + R_max + shell at the mean
+    density, plus 16 (a full list makes the shell smaller, EventLoop)."""
+    large = state.species == INTRUDER
+    if not shell or not large.any():
+        return 0
+    r = state.radii
+    reach = float(r[large].max() + r[~large].max()) + shell
+    density = float((~large).sum()) / state.box.area
+    return int(math.ceil(1.5 * density * math.pi * reach * reach)) + 16
 
 
 def auto_shell(eta: float) -> float:
@@ -163,10 +177,9 @@ def neighbour_shell(cfg: Config, state: State, kind: str, eta: float, r_fluid: f
                     force_kicks: bool = False) -> float:
     """run.neighbour_search resolved: the lists' shell [R_s], or 0 for the cell lists.
     "lists" where they cannot be used is a ConfigError naming why; "auto" then takes cells,
-    and also below LIST_MIN_ETA and with force kicks on the intruder (``force_kicks``: most
-    events are then the intruder's kicks, whose prediction scans its window of centre cells,
-    about twice the disks of the cells' window: the cells are faster there,
-    docs/performance.md)."""
+    and also below LIST_MIN_ETA, or LIST_MIN_ETA_FORCE_KICKS with force kicks on the
+    intruder (``force_kicks``: most events are then the intruder's kicks, and the lists gain
+    on them only in the densest fluids, docs/performance.md)."""
     want = cfg.run.neighbour_search
     if want == "cells":
         return 0.0
@@ -184,7 +197,7 @@ def neighbour_shell(cfg: Config, state: State, kind: str, eta: float, r_fluid: f
             raise ConfigError(f'run.neighbour_search = "lists" is not possible here: {why}; '
                               f'use "cells" or "auto"')
         return 0.0
-    if want == "auto" and (eta < LIST_MIN_ETA or force_kicks):
+    if want == "auto" and eta < (LIST_MIN_ETA_FORCE_KICKS if force_kicks else LIST_MIN_ETA):
         return 0.0
     return shell
 
@@ -347,7 +360,7 @@ def with_prefetch(params, world: World, started: bool = False):
 
 def new_world(positions, velocities, radii, masses, ncells: int, large, inv_masses=None,
               species=None, image=None, kickable=None, force=None,
-              list_capacity: int = 0) -> World:
+              list_capacity: int = 0, large_list_capacity: int = 0) -> World:
     """The kernels' arrays for N particles, cache-line aligned, with no event scheduled yet.
 
     positions [R_s] and velocities [R_s/time] (N, 2) at clock 0; radii [R_s]; masses [m_s];
@@ -355,7 +368,8 @@ def new_world(positions, velocities, radii, masses, ncells: int, large, inv_mass
     (kernels.engine.start); ``large`` (N,) bool: kept out of the cell lists (the intruder);
     ``inv_masses`` [1/m_s] default 1/masses (0 pins a particle); ``species``, ``image``
     default 0; ``kickable`` default False; ``force`` (N, 2) [m_s R_s/time^2] default none
-    (a (1, 2) zero array); ``list_capacity``: entries per neighbour list (0: cell lists)."""
+    (a (1, 2) zero array); ``list_capacity``, ``large_list_capacity``: entries per
+    neighbour list of a disk and of a large particle (0: cell lists)."""
     n = len(radii)
     large = np.asarray(large, dtype=bool)
     pf = L.rows(n, L.NF, np.float64)
@@ -384,6 +398,8 @@ def new_world(positions, velocities, radii, masses, ncells: int, large, inv_mass
         counters=np.zeros(L.N_COUNTERS, dtype=np.int64), accum=np.zeros(L.N_ACCUMULATORS),
         pairs=np.zeros((L.N_SPECIES, L.N_SPECIES), dtype=np.int64),
         nb=L.rows(n, list_capacity, L.WORLD_DTYPES["nb"], fill=-1),
+        nbl=L.rows(int(large.sum()), large_list_capacity + 1 if large_list_capacity else 0,
+                   L.WORLD_DTYPES["nbl"], fill=-1),
         pif=pi.view(np.float32))
 
 
@@ -405,7 +421,8 @@ def build_engine(cfg: Config, der: Derived, state: State, rng) -> tuple[World, P
     w = new_world(state.positions, state.velocities, state.radii, state.masses,
                   der.ncx * der.ncz, large, species=state.species, image=state.image,
                   kickable=kickable, force=force if np.any(force) else None,
-                  list_capacity=LIST_CAPACITY if prm.shell else 0)
+                  list_capacity=LIST_CAPACITY if prm.shell else 0,
+                  large_list_capacity=large_list_capacity(state, prm.shell))
     if prm.kick_mode:
         k = np.flatnonzero(kickable)
         w.pe[k, L.KICK_T] = prm.kick_mean_interval * rng.standard_exponential(len(k))
