@@ -82,6 +82,24 @@ def _large_index(large_ids, j):
 
 
 @kernel(inline=True)
+def _scan_own_list(pf, nbl, large_ids, prm, i, s, best, bestj):
+    """Earliest contact of large particle i with the disks of its own list (nbl)."""
+    x = pf[i, X]
+    z = pf[i, Z]
+    ux = pf[i, UX]
+    uz = pf[i, UZ]
+    r = pf[i, RADIUS]
+    k = _large_index(large_ids, i)
+    for q in range(1, nbl[k, 0] + 1):
+        j = nbl[k, q]
+        d = pair_ds(pf, prm, j, s, x, z, ux, uz, r, best)
+        if d < best:
+            best = d
+            bestj = j
+    return best, bestj
+
+
+@kernel(inline=True)
 def _in_reach(pif, prm, i, j):
     """Whether the circles of radius R + shell/2 around the centres of i and j overlap:
     |c_i - c_j| < R_i + R_j + shell (j is then in i's list and i in j's)."""
@@ -158,10 +176,11 @@ def _join_large(pif, nbl, large_ids, prm, i):
 
 
 @kernel
-def predict(pf, pe, pi, pif, nb, nbl, cal, head, link, large_ids, prm, i, s):
+def predict(pf, pe, pi, pif, nb, nbl, cal, link, large_ids, prm, i, s):
     """All events of particle i (streamed to s): walls, its earliest contact with the disks
     of its list (a large particle: of its own list in nbl) and with the large particles, and
-    its list expiry."""
+    its list expiry. (Every array argument counts: with the unused cell heads beside nbl it
+    ran 20% slower at N = 2000, docs/performance.md.)"""
     if prm.prefetch >= 1:
         blocks.prefetch(cal, i)  # filed at the end, by scheduler.set_key
     best = INF
@@ -182,13 +201,7 @@ def predict(pf, pe, pi, pif, nb, nbl, cal, head, link, large_ids, prm, i, s):
             best = ds
             bestj = WALL_ZLO if uz < 0.0 else WALL_ZHI
     if pi[i, LARGE] != 0:
-        k = _large_index(large_ids, i)
-        for q in range(1, nbl[k, 0] + 1):
-            j = nbl[k, q]
-            d = pair_ds(pf, prm, j, s, x, z, ux, uz, r, best)
-            if d < best:
-                best = d
-                bestj = j
+        best, bestj = _scan_own_list(pf, nbl, large_ids, prm, i, s, best, bestj)
     else:
         for k in range(pi[i, NB_COUNT]):
             j = nb[i, k]
@@ -288,8 +301,7 @@ def rebuild(pf, pi, pif, nb, nbl, head, large_ids, prm, i):
 # cell crossing.
 @kernel(inline=True)
 def _predict_w(w, prm, i, s):
-    predict(w.pf, w.pe, w.pi, w.pif, w.nb, w.nbl, w.cal, w.head, w.link, w.large_ids, prm,
-            i, s)
+    predict(w.pf, w.pe, w.pi, w.pif, w.nb, w.nbl, w.cal, w.link, w.large_ids, prm, i, s)
 
 
 @kernel(inline=True)
