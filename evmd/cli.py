@@ -269,10 +269,7 @@ def export_cmd(run_dir: Path = typer.Argument(..., help="run directory (or run.h
 
 
 # `evmd campaign ...` and `evmd sweep`, its short front (evmd/campaign/cli.py)
-from evmd.campaign.cli import (
-    _parse_grid,  # noqa: E402,F401  (grid values, as tests use them)
-    sweep_cmd,  # noqa: E402
-)
+from evmd.campaign.cli import sweep_cmd  # noqa: E402
 from evmd.campaign.cli import app as campaign_app  # noqa: E402
 
 app.add_typer(campaign_app, name="campaign")

@@ -12,7 +12,8 @@ from typer.testing import CliRunner
 
 import evmd
 import evmd.jobs.ensemble
-from evmd.cli import _parse_grid, app
+from evmd.campaign.cli import _parse_grid
+from evmd.cli import app
 from evmd.config import ConfigError
 from evmd.jobs.ensemble import sweep
 
