@@ -5,8 +5,9 @@ collisions of the kind fixed in bc5c3dd (a disk entering the intruder's cell win
 crossing) and 67a5915 (large particles meeting through a periodic edge) showed up only in larger
 boxes or after long times. These runs cover what those checks do not: N = 20000 and 40000
 (prefetch levels 1 and 2: other code paths), t up to 4000, a dense driven fluid with the pulled
-intruder, a dilute elastic one with a force-free intruder, walls everywhere with the collapse
-guard at work.
+intruder (on the cells under the exact force, and on the neighbour lists under force kicks), a
+dense elastic fluid on the lists, a dilute elastic one with a force-free intruder, walls
+everywhere with the collapse guard at work.
 
 The reference is scipy's cKDTree over the synchronised positions at every sample, not the
 engine's own cell-based min_gap. Threshold -1e-10 relative gap: contacts are resolved to
@@ -79,6 +80,20 @@ CASES = {
              "dynamics": {"restitution": 0.9, "friction": 1.0},
              "intruder": {"enabled": True, "force": 20.0}},
         until=150.0, interval=0.5, prefetch=2, min_collisions=6e7),
+    # the same on the neighbour lists (run.neighbour_search): the paper's force kicks, which
+    # "auto" puts on the lists at eta >= 0.75, with the intruder's own list; prefetch: the
+    # host's choice (None: not checked)
+    "dense-driven-kicks-lists": dict(
+        cfg={"system": {"n": 20000, "packing_fraction": 0.8, "boundary": "periodic-x",
+                        "aspect_ratio": 0.5},
+             "dynamics": {"restitution": 0.9, "friction": 1.0},
+             "intruder": {"enabled": True, "force": 20.0, "force_model": "kicks"}},
+        until=80.0, interval=0.25, prefetch=None, min_collisions=2e7, lists=True),
+    # an elastic dense fluid on the lists over a long time (list expiries and rebuilds)
+    "dense-elastic-lists": dict(
+        cfg={"system": {"n": 20000, "packing_fraction": 0.7},
+             "dynamics": {"restitution": 1.0, "friction": 0.0}, "driving": {"kind": "none"}},
+        until=400.0, interval=2.0, prefetch=None, min_collisions=3e7, lists=True),
     # walls everywhere, strong dissipation: the collapse guard acts, clusters form at the walls
     "walls-inelastic-guarded": dict(
         cfg={"system": {"n": 20000, "packing_fraction": 0.5, "boundary": "walls"},
@@ -94,7 +109,9 @@ def test_long_large_run_has_no_overlaps(name):
     case = CASES[name]
     sim = Simulation({**case["cfg"], "run": {"seed": 11}})
     e0 = kinetic_energy(sim)
-    assert sim.prm.prefetch == case["prefetch"]  # the code path this case is meant to cover
+    if case["prefetch"] is not None:  # the code path this case is meant to cover
+        assert sim.prm.prefetch == case["prefetch"]
+    assert sim.loop.lists == case.get("lists", False)
     check = sim.add_operation(OverlapCheck(case["interval"]))
     sim.run(until=case["until"])
     gaps = np.array(check.gaps)
@@ -104,6 +121,6 @@ def test_long_large_run_has_no_overlaps(name):
         assert min(check.intruder_gaps) > -1e-10
     assert len(gaps) >= case["until"] / case["interval"]
     assert sim.counters["collisions"] > case["min_collisions"]
-    if name == "dilute-force-free-intruder":
+    if name in ("dilute-force-free-intruder", "dense-elastic-lists"):
         # elastic, frictionless, undriven: energy conserved to round-off over ~1e7 collisions
         assert abs(kinetic_energy(sim) / e0 - 1.0) < 1e-9
