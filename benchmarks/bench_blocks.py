@@ -25,36 +25,31 @@ from evmd.kernels import blocks, calendar
 from evmd.kernels._jit import kernel
 
 
-@kernel
-def _run_tree(cal, n, delay, partner, out):
+@kernel(inline=True)
+def _drive(cal, n, delay, partner, out, top, update):
+    """The pattern on one calendar (``top`` / ``update`` of calendar.py or blocks.py)."""
     acc = 0.0
     for k in range(delay.shape[0]):
-        i, t = calendar.top(cal)
+        i, t = top(cal)
         if k < out.shape[0]:
             out[k, 0] = i
             out[k, 1] = t
         j = (i + partner[k]) % n if partner[k] >= 0 else -1
-        calendar.update(cal, i, t + delay[k, 0])
+        update(cal, i, t + delay[k, 0])
         if j >= 0:
-            calendar.update(cal, j, t + delay[k, 1])
+            update(cal, j, t + delay[k, 1])
         acc += t
     return acc
+
+
+@kernel
+def _run_tree(cal, n, delay, partner, out):
+    return _drive(cal, n, delay, partner, out, calendar.top, calendar.update)
 
 
 @kernel
 def _run_blocks(c, n, delay, partner, out):
-    acc = 0.0
-    for k in range(delay.shape[0]):
-        i, t = blocks.top(c)
-        if k < out.shape[0]:
-            out[k, 0] = i
-            out[k, 1] = t
-        j = (i + partner[k]) % n if partner[k] >= 0 else -1
-        blocks.update(c, i, t + delay[k, 0])
-        if j >= 0:
-            blocks.update(c, j, t + delay[k, 1])
-        acc += t
-    return acc
+    return _drive(c, n, delay, partner, out, blocks.top, blocks.update)
 
 
 def pattern(n, events, seed=0):

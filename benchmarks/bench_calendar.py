@@ -28,6 +28,7 @@ import time
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from bench_blocks import _run_tree  # noqa: E402  (the pattern on the tree)
 from bench_engine import fmt_row  # noqa: E402
 
 from evmd.kernels import calendar  # noqa: E402
@@ -221,21 +222,6 @@ def _fill(q, key):
 
 
 # ----------------------------------------------------------------------------- the pattern
-@kernel
-def _run_tree(cal, n, delay, partner, out):
-    acc = 0.0
-    for k in range(delay.shape[0]):
-        i, t = calendar.top(cal)
-        if k < out.shape[0]:
-            out[k, 0] = i
-            out[k, 1] = t
-        calendar.update(cal, i, t + delay[k, 0])
-        if partner[k] >= 0:
-            calendar.update(cal, (i + partner[k]) % n, t + delay[k, 1])
-        acc += t
-    return acc
-
-
 @kernel
 def _run_queue(q, key, n, delay, partner, out):
     acc = 0.0

@@ -398,6 +398,17 @@ def restart_smaller(w, prm, s=None):
             return prm
 
 
+def begin(w, prm):
+    """Build the neighbour structure and predict every event (the cells' or the lists' start);
+    a full list makes the shell smaller until every list fits (restart_smaller). Returns the
+    Params the World now runs with."""
+    build_and_predict, _ = loop_kernels(prm)
+    build_and_predict(w, prm)
+    if prm.shell > 0.0 and w.counters[C_LIST_FULL]:
+        return restart_smaller(w, prm)
+    return prm
+
+
 def loop_kernels(prm):
     """(start, advance) of the engine for prm's neighbour search: the cell lists'
     (engine.py) or the neighbour lists' (this module), by Params.shell."""

@@ -51,7 +51,8 @@ from .cells import (
 )
 from .layout import (
     C_EVENTS, C_STALE, CELL, COLL_S, COUNT, CROSS_DIR, CROSS_S, FORCE_S, KICK_S, LARGE,
-    NB_COUNT, NO_PARTNER, PARTNER, PCOUNT, ST_BUDGET, ST_DONE, ST_HALT, ST_NAN, ST_WATCHDOG, UX, UZ, X, Z,
+    NB_COUNT, NO_PARTNER, PARTNER, PCOUNT, ST_BUDGET, ST_DONE, ST_HALT, ST_NAN, ST_WATCHDOG,
+    UX, UZ, X, Z,
 )
 from ._jit import kernel, prefetch_row
 

@@ -153,14 +153,12 @@ def measure_engine_levels(world, prm, started, rounds=ROUNDS, events=None):
     Levels are interleaved and their order rotates each round."""
     from . import engine, nlist
 
-    start, advance = nlist.loop_kernels(prm)
+    _, advance = nlist.loop_kernels(prm)
     w = copy_world(world)
     n = len(w.pf)
-    if not started:
-        start(w, prm._replace(prefetch=0))
     shell = [prm.shell]  # the copy's, made smaller after a full list (as EventLoop does)
-    if w.counters[L.C_LIST_FULL]:
-        shell[0] = nlist.restart_smaller(w, prm._replace(prefetch=0)).shell
+    if not started:
+        shell[0] = nlist.begin(w, prm._replace(prefetch=0)).shell
     rng = np.random.Generator(np.random.PCG64(12345))
     events = int(events or max(MIN_EVENTS, n // 4))
     watch = np.iinfo(np.int64).max

@@ -69,10 +69,7 @@ class EventLoop:
     def start(self):
         """Build the cells (or lists) and predict every event; all clocks must be 0 (a
         synchronised state with true velocities)."""
-        start, _ = nlist.loop_kernels(self.params)
-        start(self.world, self.params)
-        if self.lists and self.world.counters[L.C_LIST_FULL]:
-            self.params = nlist.restart_smaller(self.world, self.params)
+        self.params = nlist.begin(self.world, self.params)
 
     def compile(self):
         """Compile (or load from the cache) the event loop now, not inside a timed run."""
@@ -128,20 +125,22 @@ class EventLoop:
                 status, s_now, n_done = advance(
                     self.world, self.params, self.rng, s_end, events_per_call, watch, limit)
                 self.wall_seconds += _time.perf_counter() - t0
-                if status == nlist.ST_LIST_FULL and self.lists:
+                full = status == nlist.ST_LIST_FULL and self.lists
+                if full:
                     # a list is full: synchronise at s_now (nothing there is processed yet),
                     # a new epoch with a smaller shell
                     self.params = nlist.restart_smaller(self.world, self.params, s_now)
                     self.time += _t_of_s(s_now, gamma)
                     s_end = float(s_of_t(t_end - self.time, gamma))
                     s_now = 0.0
-                    continue
                 if interrupt is not None:
                     interrupt.check()
                 if progress is not None:
                     progress(n_done)
                 if status == ST_DONE:
                     break
+                if full:
+                    continue
                 if status == ST_WATCHDOG:
                     hot = (f" (the limit at the particles' temperature T = {temp:.3g}, "
                            f"{limit / self.max_event_rate:.3g} x that at "
