@@ -602,3 +602,25 @@ def test_wide_cells_give_the_same_dynamics():
     assert capped.derived.cell_width_x > 1.4 * fine.derived.cell_width_x
     assert capped.counters["collisions"] == fine.counters["collisions"] > 20
     np.testing.assert_allclose(capped.positions, fine.positions, rtol=0, atol=1e-9)
+
+
+# ----------------------------------------------------------------------------- CPU use
+def test_a_run_makes_no_blas_call(monkeypatch):
+    """The Python side of a run (the watchdog's temperature between kernel calls, samplers)
+    makes no BLAS call: OpenBLAS runs np.dot of more than ~10^4 elements on a second thread,
+    which then spins for ~0.1 s after each call beside the event loop. That cost 16% of the
+    CPU time at N = 20000 (the referee's collisions per CPU-second, docs/performance.md) and
+    takes a core from a campaign's other worker. Here every BLAS entry point of numpy
+    raises, and a driven run with an intruder, pulled, and a sampler must still go through."""
+    def refuse(*args, **kwargs):
+        raise AssertionError("a BLAS call in the run path")
+
+    for name in ("dot", "inner", "vdot", "matmul", "einsum", "tensordot", "outer"):
+        monkeypatch.setattr(np, name, refuse)
+    cfg = {"system": {"n": 60, "packing_fraction": 0.5},
+           "dynamics": {"restitution": 0.9, "friction": 1.0},
+           "intruder": {"enabled": True, "force": 5.0}}
+    sim = evmd.Simulation(cfg, seed=2)
+    sim.add_operation(Sampler(0.1))
+    sim.run(duration=0.5)
+    assert sim.counters["collisions"] > 0

@@ -165,7 +165,9 @@ class EventLoop:
         w = self.world
         f = 1.0 - self.params.gamma * s_now  # true velocity = scaled velocity x f
         u2 = w.pf[:, L.UX] ** 2 + w.pf[:, L.UZ] ** 2
-        temp = 0.5 * f * f * float(np.dot(w.pe[:, L.MASS], u2)) / self.n
+        # not np.dot: for N >~ 10^4 OpenBLAS runs it on a second thread, which then spins
+        # for ~0.1 s after each call, next to the event loop (CPU time, a core of a campaign)
+        temp = 0.5 * f * f * float(np.sum(w.pe[:, L.MASS] * u2)) / self.n
         return self.max_event_rate * math.sqrt(max(1.0, temp / self.rate_temperature)), temp
 
     def state(self) -> State:
