@@ -33,6 +33,7 @@ def _child(args, out: Path):
     import pkgutil
 
     import numba
+    import numpy as np
 
     import evmd
     import evmd.kernels as K
@@ -43,9 +44,20 @@ def _child(args, out: Path):
         cfg["system"].update(boundary="periodic-x", aspect_ratio=0.5)
         cfg["intruder"] = {"enabled": True, "force": args.force,
                            "force_model": args.force_model}
-    sim = evmd.Simulation(cfg)
+    if args.state:  # a pickled {"state": State} (the referee script's cache): periodic, elastic
+        import pickle
+        with open(args.state, "rb") as fh:
+            state = pickle.load(fh)["state"]
+        cfg["system"].update(n=state.n, boundary="periodic")
+        cfg["system"]["packing_fraction"] = float(
+            np.sum(np.pi * state.radii ** 2) / (state.box.lx * state.box.lz))
+        cfg["driving"] = {"kind": "none"}
+        sim = evmd.Simulation(cfg, state=state)
+    else:
+        sim = evmd.Simulation(cfg)
     sim.run(duration=args.duration)
     c = sim.counters
+    (out / "events.txt").write_text(str(c["events"]))
     print(f"{c['collisions']} collisions, {c['events']} events in {sim.wall_seconds:.2f} s "
           f"({c['collisions'] / sim.wall_seconds:.3g} collisions/s, profiling included)")
     syms = []
@@ -106,6 +118,12 @@ def main():
     ap.add_argument("--top", type=int, default=15, help="instructions to show")
     ap.add_argument("--context", type=int, default=0,
                     help="also show this many instructions before each of the 3 hottest")
+    ap.add_argument("--annotate", metavar="FILE",
+                    help="write the function's whole disassembly with each instruction's share")
+    ap.add_argument("--state", metavar="PKL",
+                    help="start from this pickled {'state': State} (e.g. the referee's "
+                         "~/.cache/harddisks-anchor/state_N_ETA.pkl), periodic and elastic; "
+                         "--n, --eta are then the state's")
     ap.add_argument("--_child", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args._child:
@@ -136,23 +154,31 @@ def main():
                     break
         total = sum(per.values())
         print(f"\n{total} samples in evmd kernels ({len(ips)} in all, compilation included)")
+        events = int((tmp / "events.txt").read_text())
+        hz = 4000.0  # perf record -F: samples per CPU-second
+        print("  share   ns/event  kernel   (ns per event of the run: compare N side by side)")
         for name, k in per.most_common(10):
-            print(f"  {100 * k / total:5.1f}%  {_pretty(name)}")
+            print(f"  {100 * k / total:5.1f}%  {1e9 * k / hz / events:8.1f}  {_pretty(name)}")
         target = [t for t in syms if _pretty(t[2]) == args.function
                   or _pretty(t[2]).endswith("." + args.function)]
         if not target:
             return
         a, s, name, path = max(target, key=lambda t: per[t[2]])
-        dis = subprocess.run(["objdump", "-d", "--no-show-raw-insn", path],
+        dis = subprocess.run(["objdump", "-dr", "--no-show-raw-insn", path],
                              capture_output=True, text=True).stdout
-        insn, inside = {}, False
+        insn, inside, last = {}, False, None
         for line in dis.splitlines():
             if line.endswith(">:"):
                 inside = f"<{name}>:" in line
             elif inside and ":" in line:
                 off, _, text = line.strip().partition(":")
+                text = text.strip()
+                if text.startswith("R_X86_64") and last is not None:  # a relocation: the
+                    insn[last] += "  <" + _pretty(text.split()[-1])[:60] + ">"  # callee
+                    continue
                 try:
-                    insn[int(off, 16)] = re.sub(r"<[^>]*>", "", text.strip())[:70]
+                    last = int(off, 16)
+                    insn[last] = re.sub(r"<[^>]*>", "", text)[:70]
                 except ValueError:
                     pass
         n = sum(hits[name].values())
@@ -161,6 +187,10 @@ def main():
         for off, k in hits[name].most_common(args.top):
             print(f"  {off:6x} {100 * k / n:5.1f}%  {insn.get(off, '?')}")
         offs = sorted(insn)
+        if args.annotate:
+            with open(args.annotate, "w") as fh:
+                for o in offs:
+                    fh.write(f"{o:6x} {100 * hits[name][o] / n:5.1f}%  {insn[o]}\n")
         for off, k in hits[name].most_common(3 if args.context else 0):
             at = offs.index(off) if off in insn else 0
             print(f"\ncontext of {off:x}:")
