@@ -15,8 +15,10 @@ pair kicks or the exact force, which stay on the cells.
   wrapped into the box, its centre set to it, and its new list found through a linked-cell
   grid of the centres (cells at least 2 R_max + shell wide; its links in pi: NB_NXT, PRV and
   CELL), then it is predicted;
-* a prediction scans the list (dynamics.pair_ds: the early-exit pair test) and stores the
-  expiry time; there are no cell-crossing events;
+* a prediction computes the expiry time first and scans the list (dynamics.pair_ds: the
+  early-exit pair test) for a contact before it (the referee's order: the expiry predicts
+  the disk anew, so a later contact is of no use, and the bound drops most pairs before
+  any root); there are no cell-crossing events;
 * large particles (the intruder) are in no disk's list and not in the centre grid: every
   prediction tests them (cells.scan_large). Each has a list of its own (World.nbl: the
   disks whose centres are within R_0 + R_j + shell of its centre), which its prediction
@@ -30,7 +32,9 @@ pair kicks or the exact force, which stay on the cells.
 Invariant as in engine.py: a pair with unchanged paths has its first contact, or an earlier
 event of one of its members, stored in the slot of the member predicted last. A pair outside
 each other's lists cannot touch before the earlier of the two expiries, and each expiry scans
-the new list (which holds the pair if they can touch before the next expiry).
+the new list (which holds the pair if they can touch before the next expiry). A contact of
+a listed pair after the expiry of the disk predicted is not stored: that expiry, an earlier
+event of a member, is.
 """
 
 import math
@@ -177,10 +181,11 @@ def _join_large(pif, nbl, large_ids, prm, i):
 
 @kernel
 def predict(pf, pe, pi, pif, nb, nbl, cal, link, large_ids, prm, i, s):
-    """All events of particle i (streamed to s): walls, its earliest contact with the disks
-    of its list (a large particle: of its own list in nbl) and with the large particles, and
-    its list expiry. (Every array argument counts: with the unused cell heads beside nbl it
-    ran 20% slower at N = 2000, docs/performance.md.)"""
+    """All events of particle i (streamed to s): its list expiry, walls, and its earliest
+    contact before both with the disks of its list (a large particle: of its own list in
+    nbl) and with the large particles (none stored if none comes before the expiry).
+    (Every array argument counts: with the unused cell heads beside nbl it ran 20% slower
+    at N = 2000, docs/performance.md.)"""
     if prm.prefetch >= 1:
         blocks.prefetch(cal, i)  # filed at the end, by scheduler.set_key
     best = INF
@@ -200,6 +205,12 @@ def predict(pf, pe, pi, pif, nb, nbl, cal, link, large_ids, prm, i, s):
         if ds < best:
             best = ds
             bestj = WALL_ZLO if uz < 0.0 else WALL_ZHI
+    # the expiry bounds every contact test (the referee's order): a contact after it is of no
+    # use, since the expiry predicts i anew, and the early exit drops far more pairs
+    ds_exp = _expiry_ds(x - pif[i, NB_CX], z - pif[i, NB_CZ], ux, uz, 0.5 * prm.shell)
+    if ds_exp <= best:
+        best = ds_exp
+        bestj = NO_PARTNER
     if pi[i, LARGE] != 0:
         best, bestj = _scan_own_list(pf, nbl, large_ids, prm, i, s, best, bestj)
     else:
@@ -211,9 +222,9 @@ def predict(pf, pe, pi, pif, nb, nbl, cal, link, large_ids, prm, i, s):
                 bestj = j
     # large particles are in no list: every prediction tests them
     best, bestj = scan_large(pf, large_ids, prm, i, s, best, bestj, pair_ds)
-    scheduler.store_collision(pe, pi, link, i, event_s(s, best, prm.gamma), bestj)
-    ds = _expiry_ds(x - pif[i, NB_CX], z - pif[i, NB_CZ], ux, uz, 0.5 * prm.shell)
-    pe[i, CROSS_S] = event_s(s, ds, prm.gamma)
+    sc = event_s(s, best, prm.gamma) if bestj != NO_PARTNER else INF
+    scheduler.store_collision(pe, pi, link, i, sc, bestj)
+    pe[i, CROSS_S] = event_s(s, ds_exp, prm.gamma)
     scheduler.set_key(pe, cal, i)
 
 
