@@ -168,10 +168,12 @@ def prefetch_next_disk(pf, pe, pi, cal, i):
     """Start loading the rows of the disk with the next event, while the event of i (the
     calendar's earliest) is handled: the runner-up other than i's partner within the current
     block (blocks.runner_up; none if the block holds no other), unless i's event schedules
-    an earlier one."""
+    an earlier one. Returns that disk (-1: none), whose partner the loop prefetches once
+    i's event is handled (its row has come by then)."""
     nxt = blocks.runner_up(cal, i, pi[i, PARTNER])
     if nxt >= 0:
         prefetch_disk(pf, pe, pi, nxt)
+    return nxt
 
 
 @kernel(inline=True)

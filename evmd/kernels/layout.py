@@ -175,8 +175,9 @@ Params = namedtuple(
                                # the force acts continuously there too (pressed_contacts = "bounce")
         "shell",               # neighbour lists' shell [R_s] (kernels/nlist.py); 0: cell lists
         "prefetch",            # cache prefetches (prefetch_level): 0 none, 1 event rows,
-                               # the next event's rows and the calendar rows, 2 also cell
-                               # blocks; no effect on results
+                               # the next event's rows (and, once the event is handled,
+                               # its partner's) and the calendar rows, 2 also cell blocks
+                               # or the partner's list; no effect on results
     ],
 )
 

@@ -160,13 +160,14 @@ def advance(w, prm, dyn, rng, s_end, max_events, watch_events, max_event_rate, h
     n_done = 0
     s_watch = -1.0
     n_watch = 0
+    nxt = -1
     while True:
         i, s = blocks.top(cal)
         if prm.prefetch >= 1 and i >= 0:
             prefetch_disk(pf, pe, pi, i)
             if w.nb.shape[1]:
                 prefetch_row(w.nb, i)
-            prefetch_next_disk(pf, pe, pi, cal, i)
+            nxt = prefetch_next_disk(pf, pe, pi, cal, i)
         if not (s < s_end):
             if math.isnan(s):
                 return ST_NAN, s, n_done
@@ -219,6 +220,10 @@ def advance(w, prm, dyn, rng, s_end, max_events, watch_events, max_event_rate, h
             q = a if k == 0 else b
             if q >= 0:
                 dyn.predict(w, prm, q, s)
+        if prm.prefetch >= 1 and i >= 0 and nxt >= 0:  # the next event's partner, whose
+            jn = pi[nxt, PARTNER]  # row the pop reads at once (nxt's row has come by now)
+            if jn >= 0:
+                prefetch_disk(pf, pe, pi, jn)
 
 
 @kernel(inline=True)
