@@ -624,3 +624,23 @@ def test_a_run_makes_no_blas_call(monkeypatch):
     sim.add_operation(Sampler(0.1))
     sim.run(duration=0.5)
     assert sim.counters["collisions"] > 0
+
+
+def test_the_run_path_has_no_matrix_product():
+    """What the test above cannot patch: ``a @ b``, ``a.dot(b)`` and numpy.linalg (whose norm
+    calls dot) in the modules a run goes through between kernel calls (the event loop, the
+    Simulation, its operations), found in their syntax trees."""
+    import ast
+    from pathlib import Path
+
+    root = Path(evmd.__file__).parent
+    files = [root / "simulation.py", root / "model" / "eventloop.py",
+             *sorted((root / "operations").glob("*.py"))]
+    found = []
+    for path in files:
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, (ast.BinOp, ast.AugAssign)) and isinstance(node.op, ast.MatMult):
+                found.append(f"{path.name}:{node.lineno} @")
+            elif isinstance(node, ast.Attribute) and node.attr in ("dot", "linalg", "matmul"):
+                found.append(f"{path.name}:{node.lineno} .{node.attr}")
+    assert not found, found
