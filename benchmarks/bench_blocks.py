@@ -62,10 +62,7 @@ def pattern(n, events, seed=0):
 
 def run_tree(keys0, delay, partner, out):
     n = len(keys0)
-    cal = calendar.new(n)
-    for i in range(n):
-        calendar.set_leaf(cal, i, keys0[i])
-    calendar.build(cal, n)
+    cal = calendar.from_keys(keys0)
     t0 = time.process_time()
     _run_tree(cal, n, delay, partner, out)
     return time.process_time() - t0, cal.nbytes

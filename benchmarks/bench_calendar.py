@@ -253,10 +253,7 @@ def compare(n, events, per_bucket, repeat=3):
         for r in range(repeat + 1):  # the first run compiles
             out = np.zeros((min(events, 200_000), 2))
             if name == "tree":
-                cal = calendar.new(n)
-                for i in range(n):
-                    calendar.set_leaf(cal, i, keys0[i])
-                calendar.build(cal, n)
+                cal = calendar.from_keys(keys0)
                 t0 = time.process_time()
                 _run_tree(cal, n, delay, partner, out)
             else:

@@ -27,6 +27,9 @@ import tempfile
 from pathlib import Path
 
 
+SAMPLE_HZ = 4000  # perf record -F: samples per CPU-second
+
+
 def _child(args, out: Path):
     """Run the case, then dump symbols of every compiled kernel (addresses and object files)."""
     import importlib
@@ -133,7 +136,7 @@ def main():
         tmp = Path(tmp)
         env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp / "numba"))
         data = tmp / "perf.data"
-        cmd = ["perf", "record", "-q", "-e", "cpu-clock", "-F", "4000", "-o", str(data),
+        cmd = ["perf", "record", "-q", "-e", "cpu-clock", "-F", str(SAMPLE_HZ), "-o", str(data),
                sys.executable, __file__, "--_child", str(tmp)] + sys.argv[1:]
         subprocess.run(cmd, env=env, check=True)
         syms = []
@@ -155,10 +158,10 @@ def main():
         total = sum(per.values())
         print(f"\n{total} samples in evmd kernels ({len(ips)} in all, compilation included)")
         events = int((tmp / "events.txt").read_text())
-        hz = 4000.0  # perf record -F: samples per CPU-second
         print("  share   ns/event  kernel   (ns per event of the run: compare N side by side)")
         for name, k in per.most_common(10):
-            print(f"  {100 * k / total:5.1f}%  {1e9 * k / hz / events:8.1f}  {_pretty(name)}")
+            ns = 1e9 * k / SAMPLE_HZ / events
+            print(f"  {100 * k / total:5.1f}%  {ns:8.1f}  {_pretty(name)}")
         target = [t for t in syms if _pretty(t[2]) == args.function
                   or _pretty(t[2]).endswith("." + args.function)]
         if not target:

@@ -26,10 +26,7 @@ class Pair:
     def __init__(self, keys, per_block, horizon, capacity=None):
         self.n = n = len(keys)
         self.per_block, self.horizon = per_block, horizon
-        self.cal = calendar.new(n)
-        for i in range(n):
-            calendar.set_leaf(self.cal, i, keys[i])
-        calendar.build(self.cal, n)
+        self.cal = calendar.from_keys(keys)
         self.b = blocks.new(n, capacity)
         blocks.keys(self.b)[:] = keys
         blocks.rebuild(self.b, per_block, horizon)
@@ -42,9 +39,7 @@ class Pair:
 
     def rebuild(self, shift):
         self.keys = self.keys - shift
-        for i in range(self.n):
-            calendar.set_leaf(self.cal, i, self.keys[i])
-        calendar.build(self.cal, self.n)
+        calendar.fill(self.cal, self.keys)
         blocks.keys(self.b)[:] = self.keys
         blocks.rebuild(self.b, self.per_block, self.horizon)
 
@@ -127,8 +122,7 @@ def test_start_path_clear_updates_rebuild():
     for i in range(n):
         pair.keys[i] -= t
         blocks.set_key_only(pair.b, i, pair.keys[i])
-        calendar.set_leaf(pair.cal, i, pair.keys[i])
-    calendar.build(pair.cal, n)
+    calendar.fill(pair.cal, pair.keys)
     blocks.rebuild(pair.b, blocks.PER_BLOCK, blocks.HORIZON)
     for step in range(3 * n):
         i, t = pair.check_top(int(rng.integers(n)))

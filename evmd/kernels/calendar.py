@@ -56,6 +56,21 @@ def set_leaf(cal, i, key):
     cal[cal.shape[0] // 2 + 2 * i] = key
 
 
+@kernel
+def fill(cal, keys):
+    """Set every particle's time from ``keys`` and build the tree."""
+    for i in range(len(keys)):
+        set_leaf(cal, i, keys[i])
+    build(cal, len(keys))
+
+
+def from_keys(keys):
+    """A new calendar holding ``keys`` (one per particle)."""
+    cal = new(len(keys))
+    fill(cal, np.asarray(keys, dtype=np.float64))
+    return cal
+
+
 @kernel(inline=True)
 def update(cal, i, key):
     """Set particle i's time and restore the tournament above it.
