@@ -263,3 +263,37 @@ def prefetch_row(typingctx, arr, row):
         return context.get_dummy_value()
 
     return sig, codegen
+
+
+
+@intrinsic
+def array_at(typingctx, address, shape, dtype):
+    """The C-contiguous array of ``dtype`` and ``shape`` (a tuple of ints) at ``address`` (an
+    integer, e.g. ``arr.ctypes.data``), owned by nobody: a kernel that is not inlined can take
+    an array as one word, its address, instead of its descriptor (9 words for a 2-D array,
+    all copied onto the stack at every call; docs/performance.md, "Call overhead"). The
+    caller keeps the array alive and C-contiguous. (numba.carray does this too, but not in
+    kernels compiled without NRT.)"""
+    ndim = len(shape)
+    dt = dtype.instance_type if isinstance(dtype, types.NumberClass) else dtype.dtype
+    aryty = types.Array(dt, ndim, "C")
+    sig = aryty(address, shape, dtype)
+
+    def codegen(context, builder, signature, args):
+        from numba.np.arrayobj import populate_array
+
+        ary = context.make_array(aryty)(context, builder)
+        data = builder.inttoptr(args[0], context.get_data_type(dt).as_pointer())
+        shapes = [context.cast(builder, v, t, types.intp)
+                  for v, t in zip(cgutils.unpack_tuple(builder, args[1], count=ndim),
+                                  signature.args[1])]
+        itemsize = context.get_constant(types.intp,
+                                        context.get_abi_sizeof(context.get_data_type(dt)))
+        strides = [itemsize]
+        for k in range(ndim - 1, 0, -1):
+            strides.insert(0, builder.mul(strides[0], shapes[k]))
+        populate_array(ary, data=data, shape=shapes, strides=strides, itemsize=itemsize,
+                       meminfo=None)
+        return ary._getvalue()
+
+    return sig, codegen

@@ -18,7 +18,7 @@ that pair the earlier event may be the intruder's (docs/engine.md, the exact for
 
 import numpy as np
 
-from . import blocks, forced, scheduler
+from . import addresses, blocks, forced, scheduler
 from .boundaries import minimum_image, reflect
 from .cells import build as build_cells
 from .cells import move_to_neighbour, scan_neighbours
@@ -50,7 +50,7 @@ def _store_crossing(pf, pe, pi, prm, i, s):
     scheduler.store_crossing(pf, pe, pi, prm, i, s, event_time)
 
 
-@kernel
+@kernel(inline=True)
 def predict(pf, pe, pi, cal, head, link, large_ids, prm, i, s):
     """All events of particle i (already streamed to s): walls, cells, large particles."""
     if forced.exact(prm):
@@ -66,7 +66,7 @@ def predict(pf, pe, pi, cal, head, link, large_ids, prm, i, s):
 
 
 # ----------------------------------------------------------------------------- event handlers
-@kernel
+@kernel(inline=True)
 def _pair_collision(pf, pe, pi, link, counters, accum, pairs, prm, i, j, s):
     forced.move(pf, pi, prm, i, s)
     forced.move(pf, pi, prm, j, s)
@@ -90,7 +90,7 @@ def _pair_collision(pf, pe, pi, link, counters, accum, pairs, prm, i, j, s):
     link[j, COUNT] += 1
 
 
-@kernel
+@kernel(inline=True)
 def _wall_collision(pf, pe, pi, link, counters, accum, prm, i, code, s):
     forced.move(pf, pi, prm, i, s)
     axis = 0 if (code == WALL_XLO or code == WALL_XHI) else 1
@@ -111,7 +111,7 @@ def _wall_collision(pf, pe, pi, link, counters, accum, prm, i, code, s):
         link[i, COUNT] += 1
 
 
-@kernel
+@kernel(inline=True)
 def _crossing(pf, pe, pi, cal, head, link, large_ids, counters, prm, i, s):
     if forced.exact(prm):
         forced.crossing_exact(pf, pe, pi, cal, head, link, large_ids, counters, prm, i, s)
@@ -124,7 +124,7 @@ def _crossing(pf, pe, pi, cal, head, link, large_ids, counters, prm, i, s):
                                      pair_ds, event_time)
 
 
-@kernel
+@kernel(inline=True)
 def _kick(pf, pe, pi, head, link, large_ids, counters, accum, prm, i, s, rng):
     """Stochastic kick started by i; returns the pair-kick partner (-1 for a single kick)."""
     j = -1
@@ -147,7 +147,7 @@ def _kick(pf, pe, pi, head, link, large_ids, counters, accum, prm, i, s, rng):
     return j
 
 
-@kernel
+@kernel(inline=True)
 def _force_kick(pf, pe, pi, link, force, counters, accum, prm, i, s):
     stream(pf, i, s)
     dpx = force[i, 0] * prm.force_interval
@@ -161,10 +161,49 @@ def _force_kick(pf, pe, pi, link, force, counters, accum, prm, i, s):
 
 
 # ----------------------------------------------------------------------------- the loop
-# The event loop is scheduler.advance; these adapt the handlers above to its Dynamics.
+# The event loop is scheduler.advance; these adapt the handlers above to its Dynamics. Each
+# handler is one compiled function taking the World by address (addresses.py): a call
+# copies ~20 words onto the stack, not every array's descriptor (~100 words).
+@kernel
+def _predict_at(a, prm, i, s):
+    w = addresses.world(a)
+    predict(w.pf, w.pe, w.pi, w.cal, w.head, w.link, w.large_ids, prm, i, s)
+
+
+@kernel
+def _pair_collision_at(a, prm, i, j, s):
+    w = addresses.world(a)
+    _pair_collision(w.pf, w.pe, w.pi, w.link, w.counters, w.accum, w.pairs, prm, i, j, s)
+
+
+@kernel
+def _wall_collision_at(a, prm, i, code, s):
+    w = addresses.world(a)
+    _wall_collision(w.pf, w.pe, w.pi, w.link, w.counters, w.accum, prm, i, code, s)
+
+
+@kernel
+def _crossing_at(a, prm, i, s):
+    w = addresses.world(a)
+    _crossing(w.pf, w.pe, w.pi, w.cal, w.head, w.link, w.large_ids, w.counters, prm, i, s)
+
+
+@kernel
+def _kick_at(a, prm, i, s, rng):
+    w = addresses.world(a)
+    return _kick(w.pf, w.pe, w.pi, w.head, w.link, w.large_ids, w.counters, w.accum, prm, i,
+                 s, rng)
+
+
+@kernel
+def _force_kick_at(a, prm, i, s):
+    w = addresses.world(a)
+    _force_kick(w.pf, w.pe, w.pi, w.link, w.force, w.counters, w.accum, prm, i, s)
+
+
 @kernel(inline=True)
 def _predict_w(w, prm, i, s):
-    predict(w.pf, w.pe, w.pi, w.cal, w.head, w.link, w.large_ids, prm, i, s)
+    _predict_at(addresses.of(w), prm, i, s)
 
 
 @kernel(inline=True)
@@ -174,17 +213,17 @@ def _move_w(w, prm, i, s):
 
 @kernel(inline=True)
 def _pair_collision_w(w, prm, i, j, s):
-    _pair_collision(w.pf, w.pe, w.pi, w.link, w.counters, w.accum, w.pairs, prm, i, j, s)
+    _pair_collision_at(addresses.of(w), prm, i, j, s)
 
 
 @kernel(inline=True)
 def _wall_collision_w(w, prm, i, code, s):
-    _wall_collision(w.pf, w.pe, w.pi, w.link, w.counters, w.accum, prm, i, code, s)
+    _wall_collision_at(addresses.of(w), prm, i, code, s)
 
 
 @kernel(inline=True)
 def _crossing_w(w, prm, i, s):
-    _crossing(w.pf, w.pe, w.pi, w.cal, w.head, w.link, w.large_ids, w.counters, prm, i, s)
+    _crossing_at(addresses.of(w), prm, i, s)
 
 
 @kernel(inline=True)
@@ -192,12 +231,11 @@ def _system_event(w, prm, i, s, rng):
     """A stochastic kick (returns the pair-kick partner or -1), else the force's kick: the
     paper's force kick, or under the exact force a pressed contact's kick."""
     if s == w.pe[i, KICK_S]:
-        return _kick(w.pf, w.pe, w.pi, w.head, w.link, w.large_ids, w.counters, w.accum, prm,
-                     i, s, rng)
+        return _kick_at(addresses.of(w), prm, i, s, rng)
     if forced.exact(prm):
         forced.pressed_kick(w.pf, w.pe, w.pi, w.link, w.counters, prm, i, s)
     else:
-        _force_kick(w.pf, w.pe, w.pi, w.link, w.force, w.counters, w.accum, prm, i, s)
+        _force_kick_at(addresses.of(w), prm, i, s)
     return -1
 
 
@@ -282,7 +320,7 @@ def rebase(w, prm, s_e):
             w.accum[F_FORCE_IMPULSE_Z] += prm.exact_force_z * t_e
             if w.pi[j, PRESSED] != 0:  # completed to F t_e, then on its exact path again
                 forced.release(pf, pe, w.pi, w.link, prm, j, 0.0)
-                predict(pf, pe, w.pi, cal, w.head, w.link, w.large_ids, prm, j, 0.0)
+                _predict_w(w, prm, j, 0.0)
 
 
 @kernel

@@ -41,7 +41,7 @@ import math
 
 import numpy as np
 
-from . import blocks, engine, scheduler
+from . import addresses, blocks, engine, scheduler
 from .boundaries import minimum_image
 from .cells import block_of, coord_to_cell, insert, remove, scan_large, wrap
 from .dynamics import event_s, pair_ds, stream, t_of_s, wall_contact_ds
@@ -179,13 +179,13 @@ def _join_large(pif, nbl, large_ids, prm, i):
     return True
 
 
-@kernel
+@kernel(inline=True)
 def predict(pf, pe, pi, pif, nb, nbl, cal, link, large_ids, prm, i, s):
     """All events of particle i (streamed to s): its list expiry, walls, and its earliest
     contact before both with the disks of its list (a large particle: of its own list in
     nbl) and with the large particles (none stored if none comes before the expiry).
-    (Every array argument counts: with the unused cell heads beside nbl it ran 20% slower
-    at N = 2000, docs/performance.md.)"""
+    Inlined into _predict_at, which takes the World by address: every array argument of a
+    call is copied onto the stack (docs/performance.md, "Call overhead")."""
     if prm.prefetch >= 1:
         blocks.prefetch(cal, i)  # filed at the end, by scheduler.set_key
     best = INF
@@ -310,9 +310,16 @@ def rebuild(pf, pi, pif, nb, nbl, head, large_ids, prm, i):
 # ----------------------------------------------------------------------------- on the scheduler
 # The engine's handlers (engine.py) with the lists' prediction and the expiry in place of the
 # cell crossing.
+@kernel
+def _predict_at(a, prm, i, s):
+    """predict with the World by address (addresses.py: a call copies ~20 words, not ~100)."""
+    w = addresses.world(a)
+    predict(w.pf, w.pe, w.pi, w.pif, w.nb, w.nbl, w.cal, w.link, w.large_ids, prm, i, s)
+
+
 @kernel(inline=True)
 def _predict_w(w, prm, i, s):
-    predict(w.pf, w.pe, w.pi, w.pif, w.nb, w.nbl, w.cal, w.link, w.large_ids, prm, i, s)
+    _predict_at(addresses.of(w), prm, i, s)
 
 
 @kernel(inline=True)

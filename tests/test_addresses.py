@@ -1,0 +1,77 @@
+"""kernels/addresses.py: the World handed to a non-inlined kernel as addresses and sizes.
+
+The handlers read the World through views rebuilt from the addresses (_jit.array_at): each
+view must be the original array, same shape and same memory, written through as well as read,
+and an array that is not C-contiguous must be refused when the kernel compiles (its address
+and row length alone would describe other memory).
+"""
+
+import numba
+import numpy as np
+import pytest
+from numba.core.errors import TypingError
+
+from evmd.kernels import addresses
+from evmd.kernels import layout as L
+from evmd.kernels._jit import _OPTS
+from tests.conftest import make_sim
+from tests.test_engine_exact import _random_small_system
+
+
+@numba.njit(**_OPTS)
+def _touch(w, row):
+    """Through the rebuilt World: add 1 to element [row, -1] (or [-1]) of every array."""
+    v = addresses.world(addresses.of(w))
+    v.pf[row, L.NF - 1] += 1.0
+    v.pe[row, L.NE - 1] += 1.0
+    v.pi[row, L.NI - 1] += 1
+    v.cal[v.cal.shape[0] - 1] += 1.0
+    v.head[v.head.shape[0] - 1] += 1
+    v.link[row, 1] += 1
+    v.force[v.force.shape[0] - 1, 1] += 1.0
+    v.counters[v.counters.shape[0] - 1] += 1
+    v.accum[v.accum.shape[0] - 1] += 1.0
+    v.pairs[v.pairs.shape[0] - 1, v.pairs.shape[1] - 1] += 1
+    v.nb[row, v.nb.shape[1] - 1] += 1
+    v.nbl[v.nbl.shape[0] - 1, v.nbl.shape[1] - 1] += 1
+    return (v.pf.shape, v.pe.shape, v.pi.shape, v.cal.shape, v.head.shape, v.link.shape,
+            v.large_ids.shape, v.force.shape, v.counters.shape, v.accum.shape, v.pairs.shape,
+            v.nb.shape, v.nbl.shape, v.pif.shape, v.pif[row, L.NB_R], v.large_ids[0])
+
+
+def test_the_rebuilt_world_is_the_world(rng):
+    st = _random_small_system(rng, 30, "periodic", True, 0.3)
+    sim = make_sim(st, run={"neighbour_search": "lists", "neighbour_shell": 0.5})
+    w = sim.loop.world
+    assert w.nb.shape[1] > 0 and w.nbl.shape == (1, w.nbl.shape[1]) and w.nbl.shape[1] > 0
+    before = {k: np.array(a, copy=True) for k, a in w._asdict().items()}
+    row = 7
+    shapes = _touch(w, row)
+    names = ["pf", "pe", "pi", "cal", "head", "link", "large_ids", "force", "counters",
+             "accum", "pairs", "nb", "nbl", "pif"]
+    for name, shape in zip(names, shapes):
+        assert tuple(shape) == getattr(w, name).shape, name
+    assert shapes[-2] == w.pif[row, L.NB_R] and shapes[-1] == w.large_ids[0]
+    # each write landed in the original array's element, nowhere else
+    last = {"pf": (row, -1), "pe": (row, -1), "pi": (row, -1), "cal": (-1,), "head": (-1,),
+            "force": (-1, 1), "counters": (-1,), "accum": (-1,), "pairs": (-1, -1),
+            "nb": (row, -1), "nbl": (-1, -1)}
+    for name, idx in last.items():
+        if name == "pf":  # link[row, COUNT] lives in pf's LINKS column: checked below
+            continue
+        expect = before[name].copy()
+        expect[idx] += 1
+        assert np.array_equal(getattr(w, name), expect, equal_nan=True), name
+    assert w.link[row, 1] == before["link"][row, 1] + 1
+    assert w.pf[row, L.NF - 1] == before["pf"][row, L.NF - 1] + 1.0
+
+
+def test_an_array_that_is_not_contiguous_is_refused():
+    @numba.njit(**_OPTS)
+    def addr(a):
+        return addresses.address(a)
+
+    a = np.zeros((4, 8))
+    assert addr(a) == a.ctypes.data
+    with pytest.raises(TypingError, match="C-contiguous"):
+        addr(a[:, ::2])
