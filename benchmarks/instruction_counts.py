@@ -23,6 +23,7 @@ A run of N = 2000 with F = 0.25 (1.4e6 events) takes about two minutes.
 from __future__ import annotations
 
 import argparse
+import ast
 import bisect
 import collections
 import glob
@@ -89,7 +90,7 @@ def _child(n, eta, fraction, map_path):
             fh.write(f"{a:x} {size:x} {name} {f}\n")
 
 
-def _costs(cg_path, syms):
+def _costs(cg_path):
     """Self cost per instruction address (callgrind --dump-instr, uncompressed positions)."""
     events, costs, skip = None, collections.defaultdict(lambda: None), False
     for line in open(cg_path):
@@ -124,7 +125,12 @@ def main():
         sys.exit(f"no cached state for N = {a.n}, eta = {a.eta}: run compare.py {a.n} {a.eta}")
     env = dict(os.environ, **ENV)
     env.setdefault("NUMBA_CACHE_DIR", str(Path(tempfile.gettempdir()) / "evmd-numba-haswell"))
-    tmp = Path(tempfile.mkdtemp(prefix="evmd-counts-"))
+    with tempfile.TemporaryDirectory(prefix="evmd-counts-") as d:  # callgrind's file: ~60 MB
+        _count(a, env, Path(d))
+
+
+def _count(a, env, tmp):
+    """Run the case under callgrind in ``tmp`` and print the tables."""
     me = [sys.executable, str(Path(__file__).resolve()), str(a.n), str(a.eta)]
     # compile (or load) outside valgrind, where it is 50x faster
     subprocess.run(me + ["--fraction", "0.001", "--child", "x", str(tmp / "warm.map")],
@@ -137,14 +143,14 @@ def main():
     m = re.search(r"^EVENTS (.*)$", out.stdout, re.M)
     if out.returncode or not m:
         sys.exit(out.stderr[-3000:])
-    counts = eval(m.group(1))  # a dict literal printed by the child
+    counts = ast.literal_eval(m.group(1))  # the dict the child printed
     n_ev = counts["events"]
     syms = []
     for line in open(tmp / "map"):
         addr, size, name, obj = line.split(maxsplit=3)
         syms.append((int(addr, 16), int(size, 16), name, obj.strip()))
     starts = [s[0] for s in syms]
-    events, costs = _costs(tmp / "cg.out", syms)
+    events, costs = _costs(tmp / "cg.out")
     cols = ["Ir", "D1mr", "DLmr", "Bcm"]
     ix = [events.index(c) for c in cols]
     per = collections.defaultdict(lambda: [0] * len(cols))

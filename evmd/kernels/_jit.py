@@ -265,7 +265,6 @@ def prefetch_row(typingctx, arr, row):
     return sig, codegen
 
 
-
 @intrinsic
 def array_at(typingctx, address, shape, dtype):
     """The C-contiguous array of ``dtype`` and ``shape`` (a tuple of ints) at ``address`` (an

@@ -163,7 +163,8 @@ def _force_kick(pf, pe, pi, link, force, counters, accum, prm, i, s):
 # ----------------------------------------------------------------------------- the loop
 # The event loop is scheduler.advance; these adapt the handlers above to its Dynamics. Each
 # handler is one compiled function taking the World by address (addresses.py): a call
-# copies ~20 words onto the stack, not every array's descriptor (~100 words).
+# copies ~50 words onto the stack (the Addresses and the Params), not every array's
+# descriptor besides (~100 words for the prediction).
 @kernel
 def _predict_at(a, prm, i, s):
     w = addresses.world(a)

@@ -312,7 +312,8 @@ def rebuild(pf, pi, pif, nb, nbl, head, large_ids, prm, i):
 # cell crossing.
 @kernel
 def _predict_at(a, prm, i, s):
-    """predict with the World by address (addresses.py: a call copies ~20 words, not ~100)."""
+    """predict with the World by address (addresses.py: a call copies ~50 words, the
+    Addresses and the Params, not ~100)."""
     w = addresses.world(a)
     predict(w.pf, w.pe, w.pi, w.pif, w.nb, w.nbl, w.cal, w.link, w.large_ids, prm, i, s)
 
