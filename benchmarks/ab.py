@@ -25,6 +25,7 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
+from _host import cpu_model
 
 ROOT = Path(__file__).resolve().parent.parent
 LINE = re.compile(r"elastic N = (\d+) eta = ([\d.]+): ([\d.e+]+) collisions/s")
@@ -82,7 +83,7 @@ def main():
                            capture_output=True, text=True).stdout.strip()
     print(f"# A/B: base {args.base} ({rev}) against this tree"
           f"{' (uncommitted changes)' if dirty else ''}; {args.rounds} rounds, best of "
-          f"{args.repeat}; load average {os.getloadavg()[0]:.2f}", flush=True)
+          f"{args.repeat}; load average {os.getloadavg()[0]:.2f}; CPU {cpu_model()}", flush=True)
     with tempfile.TemporaryDirectory() as tmp:
         base_tree = Path(tmp) / "base"
         subprocess.run(["git", "worktree", "add", "--detach", str(base_tree), rev], cwd=ROOT,

@@ -16,11 +16,11 @@ the range of CPU time per event, and both must pop the same particles at the sam
 from __future__ import annotations
 
 import argparse
-import subprocess
 import time
 
 import numpy as np
 
+from _host import cpu_model
 from evmd.kernels import blocks, calendar
 from evmd.kernels._jit import kernel
 
@@ -109,9 +109,7 @@ def main():
     ap.add_argument("--events", type=float, default=2e6)
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
-    cpu = subprocess.run("lscpu | grep 'Model name'", shell=True, capture_output=True,
-                         text=True).stdout.strip()
-    print(f"# {time.strftime('%Y-%m-%d %H:%M')} UTC; {cpu}; loadavg "
+    print(f"# {time.strftime('%Y-%m-%d %H:%M')} UTC; CPU {cpu_model()}; loadavg "
           f"{open('/proc/loadavg').read().strip()}")
     print("# ns per event (pop + 1.7 updates), CPU time, "
           f"median (min-max) of {args.repeat} alternated runs; horizon {args.horizon}; "

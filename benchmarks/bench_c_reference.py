@@ -33,6 +33,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_engine import case_config  # noqa: E402
+from _host import cpu_model  # noqa: E402
 
 from evmd import Simulation  # noqa: E402
 
@@ -75,7 +76,8 @@ def main():
     flags = (" -DPREFETCH" if args.prefetch else "") + (" -DCELLARRAY" if args.cell_arrays else "")
     print(f"# evmd against C (edmd2d.c{flags}), "
           f"{time.strftime('%Y-%m-%d %H:%M')}, load average "
-          f"{os.getloadavg()[0]:.2f}; best of {args.repeat}, CPU time, elastic, periodic")
+          f"{os.getloadavg()[0]:.2f}; best of {args.repeat}, CPU time, elastic, periodic; "
+          f"CPU {cpu_model()}")
     print(f"{'N':>7} {'eta':>5} {'C coll/s':>10} {'evmd coll/s':>12} {'evmd/C':>7} "
           f"{'C freq':>9} {'evmd freq':>10} {'C drift':>9} {'C min gap':>10}")
     with tempfile.TemporaryDirectory() as tmp:

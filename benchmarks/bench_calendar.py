@@ -30,6 +30,7 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from bench_blocks import _run_tree  # noqa: E402  (the pattern on the tree)
 from bench_engine import fmt_row  # noqa: E402
+from _host import cpu_model  # noqa: E402
 
 from evmd.kernels import calendar  # noqa: E402
 from evmd.kernels._jit import kernel  # noqa: E402  (njit without refcounting, as the engine)
@@ -282,7 +283,7 @@ def main():
     args = ap.parse_args()
     print(f"# {time.strftime('%Y-%m-%d %H:%M')}, load average {os.getloadavg()[0]:.2f}; "
           f"ns per event (pop + 1.7 updates), "
-          f"best of 3, CPU time; same pops checked on the first 200000 events")
+          f"best of 3, CPU time; same pops checked on the first 200000 events; CPU {cpu_model()}")
     widths = [7, 10, 8, 8, 11, 12, 16]
     print(fmt_row(["N", "per bucket", "tree", "queue", "queue/tree", "queue, rows",
                    "queue, rows/tree"], widths))

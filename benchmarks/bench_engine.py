@@ -34,6 +34,7 @@ import tempfile
 import time
 
 from evmd import Simulation
+from _host import cpu_model
 
 
 def case_config(n, eta, eps, gamma, intruder_force=None, boundary="periodic"):
@@ -253,7 +254,8 @@ def main():
     args = ap.parse_args()
     load = os.getloadavg()
     print(f"# evmd engine benchmark, {time.strftime('%Y-%m-%d %H:%M')}, "
-          f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}, python {sys.version.split()[0]}")
+          f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}, python {sys.version.split()[0]}, "
+          f"CPU {cpu_model()}")
     if args.compile:
         for k, v in compile_times().items():
             print(f"start-up to first run, {k}: {v:.1f} s")

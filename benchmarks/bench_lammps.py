@@ -22,6 +22,7 @@ from crosscheck.contact import ContactModel, thermal_max_speed
 from crosscheck.driving import KickLaw, langevin_temperature
 from crosscheck.evmd_side import run_evmd
 from crosscheck.states import equilibrated_state
+from _host import cpu_model
 
 
 def main():
@@ -32,7 +33,8 @@ def main():
     ap.add_argument("--kn", type=float, default=None, help="stiffness (default: the rule)")
     ap.add_argument("--nprocs", type=int, default=2, help="ranks for the mpiexec row")
     a = ap.parse_args()
-    print(f"load average {os.getloadavg()[0]:.2f}; N = {a.n}, duration {a.duration}")
+    print(f"load average {os.getloadavg()[0]:.2f}; CPU {cpu_model()}; N = {a.n}, "
+          f"duration {a.duration}")
     print(f"{'eta':>5} {'code':<28} {'kn':>7} {'dt':>9} {'wall [s]':>9} {'s per time':>10} "
           f"{'Matom-steps/s':>13}")
     with tempfile.TemporaryDirectory() as tmp:

@@ -29,6 +29,7 @@ from evmd import Simulation
 from evmd.analysis.structure import BondOrientationalOrder
 from evmd.config import Config, ConfigError
 from evmd.init.packing import compress, equilibrate
+from _host import cpu_model
 
 CASES = [
     # n, eta, boundary, aspect, intruder
@@ -50,7 +51,7 @@ def _cfg(n, eta, boundary, aspect, intruder, rate):
 
 
 def _load():
-    return "load %.2f %.2f %.2f" % os.getloadavg()
+    return "load %.2f %.2f %.2f; CPU %s" % (*os.getloadavg(), cpu_model())
 
 
 def warm_up():

@@ -22,6 +22,7 @@ import evmd
 from evmd.io.runfile import RunFile, read_resume_point
 from evmd.operations.sampler import Sampler
 from evmd.io.trajectory import TrajectoryWriter
+from _host import cpu_model
 
 
 def measure(n, n_samples, repeat=5):
@@ -67,7 +68,7 @@ def main():
     ap.add_argument("--n", type=int, nargs="+", default=[2000, 20000])
     ap.add_argument("--samples", type=int, nargs="+", default=[1000, 100000])
     args = ap.parse_args()
-    print(f"load average {os.getloadavg()[0]:.2f} (cores: {os.cpu_count()})")
+    print(f"load average {os.getloadavg()[0]:.2f} (cores: {os.cpu_count()}); CPU {cpu_model()}")
     print(f"{'N':>7} {'samples':>8} {'write ms':>9} {'file MB':>8} {'read ms':>8} "
           f"{'frame ms':>9} {'loop s/unit t':>14}")
     for n in args.n:

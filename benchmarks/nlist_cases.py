@@ -15,10 +15,11 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import subprocess
 import sys
 from pathlib import Path
+
+from _host import cpu_model
 
 ROOT = Path(__file__).resolve().parent.parent
 CODE = r'''
@@ -38,16 +39,6 @@ sim, dt, d, mem = measure(cfg, float(sys.argv[6]))
 print(f"{d['events']/dt:.4g} {d['collisions']/dt:.4g} {sim.loop.lists}")
 '''
 CASES = [(2000, 0.7, "1.6"), (2000, 0.8, "1.2"), (20000, 0.7, "1.6"), (20000, 0.8, "1.2")]
-
-
-def _cpu():
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor()
 
 
 def run(n, eta, kind, shell, fm, events):
@@ -76,7 +67,7 @@ def main():
         from evmd.model.setup import auto_shell
         cases = [(int(c.split(":")[0]), float(c.split(":")[1]),
                   f"{auto_shell(float(c.split(':')[1])):g}") for c in args.cases]
-    print(f"# {args.kind}, CPU: {_cpu()}", flush=True)
+    print(f"# {args.kind}, CPU: {cpu_model()}", flush=True)
     for n, eta, shell in cases:
         for r in range(args.rounds):
             sides = [("cells", "", "kicks"), ("lists", shell, "kicks")]

@@ -26,6 +26,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from _host import cpu_model
+
 
 SAMPLE_HZ = 4000  # perf record -F: samples per CPU-second
 
@@ -156,7 +158,8 @@ def main():
                     hits[name][ip - a] += 1
                     break
         total = sum(per.values())
-        print(f"\n{total} samples in evmd kernels ({len(ips)} in all, compilation included)")
+        print(f"\n{total} samples in evmd kernels ({len(ips)} in all, compilation included)"
+              f"; CPU {cpu_model()}")
         events = int((tmp / "events.txt").read_text())
         print("  share   ns/event  kernel   (ns per event of the run: compare N side by side)")
         for name, k in per.most_common(10):
