@@ -32,8 +32,8 @@ def _spread_bits(v):
 def spatial_order(positions, width) -> np.ndarray:
     """Permutation that sorts particles along a Morton (Z-order) curve over square bins of
     side ``width`` [R_s] (about one cell of the event loop). Neighbouring disks then sit
-    close together in memory: at N = 20000-200000 the event loop runs ~8% faster than with
-    random order (docs/performance.md). Stable, so it is deterministic."""
+    close together in memory: random order runs at 0.98 / 0.90 of it at N = 20000 / 200000
+    (docs/performance.md). Stable, so it is deterministic."""
     p = np.asarray(positions, dtype=float)
     ix = np.floor(p[:, 0] / width).astype(np.int64).clip(0, 0x1FFFFF).astype(np.uint64)
     iz = np.floor(p[:, 1] / width).astype(np.int64).clip(0, 0x1FFFFF).astype(np.uint64)
