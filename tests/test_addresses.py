@@ -1,9 +1,12 @@
-"""kernels/addresses.py: the World handed to a non-inlined kernel as addresses and sizes.
+"""kernels/addresses.py: the World handed to a non-inlined kernel as addresses and sizes, and
+_jit.by_ref: the Params as one pointer.
 
 The handlers read the World through views rebuilt from the addresses (_jit.array_at): each
 view must be the original array, same shape and same memory, written through as well as read,
 and an array that is not C-contiguous must be refused when the kernel compiles (its address
-and row length alone would describe other memory).
+and row length alone would describe other memory). A ParamsRef must read every field as the
+Params it was made from, with the same type (bool, int, float), also in a kernel it is
+passed to.
 """
 
 import numba
@@ -13,7 +16,7 @@ from numba.core.errors import TypingError
 
 from evmd.kernels import addresses
 from evmd.kernels import layout as L
-from evmd.kernels._jit import _OPTS
+from evmd.kernels._jit import _OPTS, by_ref
 from tests.conftest import make_sim
 from tests.test_engine_exact import _random_small_system
 
@@ -75,3 +78,32 @@ def test_an_array_that_is_not_contiguous_is_refused():
     assert addr(a) == a.ctypes.data
     with pytest.raises(TypingError, match="C-contiguous"):
         addr(a[:, ::2])
+
+
+def _fields_reader():
+    """A kernel (not inlined) returning every field of its argument, read as attributes."""
+    body = ", ".join(f"p.{f}" for f in L.Params._fields)
+    scope = {}
+    exec(f"def read(p):\n    return ({body},)\n", scope)
+    return numba.njit(**_OPTS)(scope["read"])
+
+
+def test_params_by_reference_read_as_the_params(rng):
+    read = _fields_reader()
+
+    @numba.njit(**_OPTS)
+    def through_ref(prm):
+        return read(by_ref(prm))
+
+    st = _random_small_system(rng, 30, "periodic-x", True, 0.3)
+    prm = make_sim(st).prm
+    # distinct values in every field, so a field read from the wrong slot shows
+    vals = {}
+    for k, (f, v) in enumerate(zip(L.Params._fields, prm)):
+        vals[f] = (not v) if isinstance(v, bool) else type(v)(k + 1) + (0.5 if isinstance(
+            v, float) else 0)
+    prm = prm._replace(**vals)
+    got = through_ref(prm)
+    assert got == read(prm) == tuple(prm)
+    for f, a, b in zip(L.Params._fields, got, prm):
+        assert type(a) is type(b), f

@@ -30,7 +30,9 @@ bounds numba to that minor release): the ``_nrt`` option, ``caching.CacheImpl`` 
 dispatcher's ``_cache`` attribute. They are checked once at import (``_check_internals``);
 if one is not as expected, evmd warns once and uses numba's default (per-file cache key,
 NRT on): slower and the cache must then be deleted by hand after editing a kernel module,
-but the results are bitwise the same.
+but the results are bitwise the same. ``ParamsRef`` (the Params by reference) uses numba's
+public extension API only (``register_model``, ``infer_getattr`` with
+``typing.templates.AttributeTemplate``, ``lower_getattr_generic``, ``intrinsic``).
 """
 
 import functools
@@ -296,3 +298,63 @@ def array_at(typingctx, address, shape, dtype):
         return ary._getvalue()
 
     return sig, codegen
+
+
+# ----------------------------------------------------------------------------- Params by reference
+from numba.core import extending as _ext  # noqa: E402
+from numba.core.typing.templates import AttributeTemplate as _AttributeTemplate  # noqa: E402
+
+
+class ParamsRef(types.Type):
+    """A named tuple of scalars (the Params) held by reference: one word, a pointer to the
+    tuple in the stack frame of the kernel that made it (``by_ref``). Its fields read as the
+    tuple's (``p.gamma``). A call passes the Params member by member through the stack
+    (~25 words at every call of a handler that is not inlined); a ParamsRef is one word.
+    It lives as long as that frame: made in an event loop's entry point, passed down only."""
+
+    def __init__(self, tuple_type):
+        self.tuple_type = tuple_type
+        super().__init__(name=f"ParamsRef({tuple_type})")
+
+    @property
+    def key(self):
+        return self.tuple_type
+
+
+@_ext.register_model(ParamsRef)
+class _ParamsRefModel(_ext.models.PrimitiveModel):
+    def __init__(self, dmm, fe_type):
+        super().__init__(dmm, fe_type, dmm.lookup(fe_type.tuple_type).get_value_type()
+                         .as_pointer())
+
+
+@_ext.infer_getattr
+class _ParamsRefFields(_AttributeTemplate):
+    key = ParamsRef
+
+    def generic_resolve(self, typ, attr):
+        fields = typ.tuple_type.fields
+        if attr in fields:
+            return typ.tuple_type.types[fields.index(attr)]
+
+
+@_ext.lower_getattr_generic(ParamsRef)
+def _params_ref_field(context, builder, typ, value, attr):
+    k = typ.tuple_type.fields.index(attr)
+    return builder.load(cgutils.gep_inbounds(builder, value, 0, k))
+
+
+@intrinsic
+def by_ref(typingctx, tup):
+    """The named tuple ``tup`` as a ParamsRef (a copy in this kernel's stack frame)."""
+    if not isinstance(tup, types.BaseNamedTuple):
+        return None
+    sig = ParamsRef(tup)(tup)
+
+    def codegen(context, builder, signature, args):
+        slot = cgutils.alloca_once(builder, args[0].type)
+        builder.store(args[0], slot)
+        return slot
+
+    return sig, codegen
+

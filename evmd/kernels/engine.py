@@ -34,7 +34,7 @@ from .layout import (
     PRESSED, RADIUS, SCLOCK, SPECIES, UX, UZ, WALL_XHI, WALL_XLO, WALL_ZHI,
     WALL_ZLO, X, Z,
 )
-from ._jit import kernel
+from ._jit import by_ref, kernel
 
 INF = np.inf
 
@@ -162,9 +162,10 @@ def _force_kick(pf, pe, pi, link, force, counters, accum, prm, i, s):
 
 # ----------------------------------------------------------------------------- the loop
 # The event loop is scheduler.advance; these adapt the handlers above to its Dynamics. Each
-# handler is one compiled function taking the World by address (addresses.py): a call
-# copies ~50 words onto the stack (the Addresses and the Params), not every array's
-# descriptor besides (~100 words for the prediction).
+# handler is one compiled function taking the World by address (addresses.py) and, from
+# advance, the Params by reference (_jit.by_ref): a call copies the 22 words of the
+# Addresses and one pointer onto the stack, not every array's descriptor and the 26
+# Params (~100 words for the prediction).
 @kernel
 def _predict_at(a, prm, i, s):
     w = addresses.world(a)
@@ -271,8 +272,9 @@ def advance(w, prm, rng, s_end, max_events, watch_events, max_event_rate):
     (ST_BUDGET; call again) or when more than ``max_event_rate`` events per unit real time
     occur over a window of ``watch_events`` events (ST_WATCHDOG).
     """
-    return scheduler.advance(w, prm, _dynamics(), rng, s_end, max_events, watch_events,
-                             max_event_rate, 0.0)
+    # the Params by reference: one word per handler call, not 26 (_jit.ParamsRef)
+    return scheduler.advance(w, by_ref(prm), _dynamics(), rng, s_end, max_events,
+                             watch_events, max_event_rate, 0.0)
 
 
 # ----------------------------------------------------------------------------- epochs

@@ -50,7 +50,7 @@ from .layout import (
     NB_COUNT, NB_CX, NB_CZ, NB_NXT, NB_R, NO_PARTNER, RADIUS, ST_HALT, UX, UZ, WALL_XHI,
     WALL_XLO, WALL_ZHI, WALL_ZLO, X, Z,
 )
-from ._jit import kernel
+from ._jit import by_ref, kernel
 
 INF = np.inf
 
@@ -312,8 +312,8 @@ def rebuild(pf, pi, pif, nb, nbl, head, large_ids, prm, i):
 # cell crossing.
 @kernel
 def _predict_at(a, prm, i, s):
-    """predict with the World by address (addresses.py: a call copies ~50 words, the
-    Addresses and the Params, not ~100)."""
+    """predict with the World by address (addresses.py) and, from advance, the Params by
+    reference (_jit.by_ref): a call copies ~23 words, not ~100."""
     w = addresses.world(a)
     predict(w.pf, w.pe, w.pi, w.pif, w.nb, w.nbl, w.cal, w.link, w.large_ids, prm, i, s)
 
@@ -391,8 +391,9 @@ def _dynamics():
 def advance(w, prm, rng, s_end, max_events, watch_events, max_event_rate):
     """engine.advance on the lists. Returns (status, s_reached, events_done); ST_LIST_FULL
     when a list is full: nothing at s_reached is processed yet (restart_smaller)."""
-    return scheduler.advance(w, prm, _dynamics(), rng, s_end, max_events, watch_events,
-                             max_event_rate, 0.0)
+    # the Params by reference: one word per handler call, not 26 (_jit.ParamsRef)
+    return scheduler.advance(w, by_ref(prm), _dynamics(), rng, s_end, max_events,
+                             watch_events, max_event_rate, 0.0)
 
 
 @kernel

@@ -23,7 +23,8 @@ dynamics shares (DynamO's scheduler):
 * the start: cell lists built, every slot cleared, large particles predicted first.
 
 The handlers' signatures (w: layout.World, prm: the dynamics' Params namedtuple, which has
-a ``prefetch`` level and the cell-grid fields cells.py reads):
+a ``prefetch`` level and the cell-grid fields cells.py reads, or a _jit.ParamsRef to it, which
+reads the same and passes as one word):
 
 =================  ====================================  ===========================================
 field              call                                  does
