@@ -309,7 +309,7 @@ class ParamsRef(types.Type):
     """A named tuple of scalars (the Params) held by reference: one word, a pointer to the
     tuple in the stack frame of the kernel that made it (``by_ref``). Its fields read as the
     tuple's (``p.gamma``). A call passes the Params member by member through the stack
-    (~25 words at every call of a handler that is not inlined); a ParamsRef is one word.
+    (26 words at every call of a handler that is not inlined); a ParamsRef is one word.
     It lives as long as that frame: made in an event loop's entry point, passed down only."""
 
     def __init__(self, tuple_type):
