@@ -6,15 +6,18 @@ view must be the original array, same shape and same memory, written through as 
 and an array that is not C-contiguous must be refused when the kernel compiles (its address
 and row length alone would describe other memory). A ParamsRef must read every field as the
 Params it was made from, with the same type (bool, int, float), also in a kernel it is
-passed to.
+passed to, and be made only where the frame it points into outlives its uses.
 """
+
+import ast
+from pathlib import Path
 
 import numba
 import numpy as np
 import pytest
 from numba.core.errors import TypingError
 
-from evmd.kernels import addresses
+from evmd.kernels import addresses, engine
 from evmd.kernels import layout as L
 from evmd.kernels._jit import _OPTS, by_ref
 from tests.conftest import make_sim
@@ -80,6 +83,12 @@ def test_an_array_that_is_not_contiguous_is_refused():
         addr(a[:, ::2])
 
 
+def _kinds():
+    """The Python type of each Params field, as model/setup.py makes them."""
+    st = _random_small_system(np.random.default_rng(3), 30, "periodic-x", True, 0.3)
+    return {f: type(v) for f, v in zip(L.Params._fields, make_sim(st).prm)}
+
+
 def _fields_reader():
     """A kernel (not inlined) returning every field of its argument, read as attributes."""
     body = ", ".join(f"p.{f}" for f in L.Params._fields)
@@ -88,22 +97,47 @@ def _fields_reader():
     return numba.njit(**_OPTS)(scope["read"])
 
 
-def test_params_by_reference_read_as_the_params(rng):
+def test_params_by_reference_read_as_the_params():
+    kinds = _kinds()
     read = _fields_reader()
 
     @numba.njit(**_OPTS)
     def through_ref(prm):
         return read(by_ref(prm))
 
-    st = _random_small_system(rng, 30, "periodic-x", True, 0.3)
-    prm = make_sim(st).prm
-    # distinct values in every field, so a field read from the wrong slot shows
-    vals = {}
-    for k, (f, v) in enumerate(zip(L.Params._fields, prm)):
-        vals[f] = (not v) if isinstance(v, bool) else type(v)(k + 1) + (0.5 if isinstance(
-            v, float) else 0)
-    prm = prm._replace(**vals)
+    # distinct values in every field (bools alternating), so a field read from the wrong
+    # slot, or a bool in the wrong representation, shows
+    vals, flag = [], True
+    for k, f in enumerate(L.Params._fields):
+        kind = kinds[f]
+        if kind is bool:
+            vals.append(flag)
+            flag = not flag
+        else:
+            vals.append(kind(k + 1) + (0.5 if kind is float else 0))
+    prm = L.Params(*vals)
+    assert sum(isinstance(v, bool) for v in prm) >= 2
     got = through_ref(prm)
     assert got == read(prm) == tuple(prm)
     for f, a, b in zip(L.Params._fields, got, prm):
         assert type(a) is type(b), f
+
+
+def test_by_ref_only_in_the_loop_entry_points():
+    """A ParamsRef points into the frame of the kernel that made it: by_ref is called only
+    where that frame outlives every use, the two event loops' entry points, which hand it to
+    scheduler.advance (and the handlers below it) and return nothing of it."""
+    calls = []
+    for path in sorted(Path(engine.__file__).parent.parent.rglob("*.py")):
+        tree = ast.parse(path.read_text())
+        for fn in ast.walk(tree):
+            if not isinstance(fn, ast.FunctionDef):
+                continue
+            for node in ast.walk(fn):
+                if (isinstance(node, ast.Call) and isinstance(node.func, ast.Name)
+                        and node.func.id == "by_ref"):
+                    calls.append((path.name, fn.name))
+    assert sorted(calls) == [("engine.py", "advance"), ("nlist.py", "advance")]
+    for mod in ("engine.py", "nlist.py"):
+        src = (Path(engine.__file__).parent / mod).read_text()
+        assert "return scheduler.advance(w, by_ref(prm)," in src, mod

@@ -31,8 +31,9 @@ dispatcher's ``_cache`` attribute. They are checked once at import (``_check_int
 if one is not as expected, evmd warns once and uses numba's default (per-file cache key,
 NRT on): slower and the cache must then be deleted by hand after editing a kernel module,
 but the results are bitwise the same. ``ParamsRef`` (the Params by reference) uses numba's
-public extension API only (``register_model``, ``infer_getattr`` with
-``typing.templates.AttributeTemplate``, ``lower_getattr_generic``, ``intrinsic``).
+extension API (``register_model``, ``infer_getattr`` with
+``typing.templates.AttributeTemplate``, ``lower_getattr_generic``, ``intrinsic``) and the
+``cgutils`` helpers ``alloca_once`` and ``gep_inbounds``.
 """
 
 import functools
@@ -309,7 +310,7 @@ class ParamsRef(types.Type):
     """A named tuple of scalars (the Params) held by reference: one word, a pointer to the
     tuple in the stack frame of the kernel that made it (``by_ref``). Its fields read as the
     tuple's (``p.gamma``). A call passes the Params member by member through the stack
-    (26 words at every call of a handler that is not inlined); a ParamsRef is one word.
+    (25 words at every call of a handler that is not inlined); a ParamsRef is one word.
     It lives as long as that frame: made in an event loop's entry point, passed down only."""
 
     def __init__(self, tuple_type):
@@ -346,7 +347,10 @@ def _params_ref_field(context, builder, typ, value, attr):
 
 @intrinsic
 def by_ref(typingctx, tup):
-    """The named tuple ``tup`` as a ParamsRef (a copy in this kernel's stack frame)."""
+    """The named tuple ``tup`` as a ParamsRef (a copy in this kernel's stack frame). Call it
+    in the non-inlined kernel whose frame outlives every use (an event loop's entry point) and
+    only pass the result down: returned from a non-inlined kernel it would point into a
+    dead frame (numba cannot refuse that), so nothing returns or stores it."""
     if not isinstance(tup, types.BaseNamedTuple):
         return None
     sig = ParamsRef(tup)(tup)

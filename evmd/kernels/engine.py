@@ -164,7 +164,7 @@ def _force_kick(pf, pe, pi, link, force, counters, accum, prm, i, s):
 # The event loop is scheduler.advance; these adapt the handlers above to its Dynamics. Each
 # handler is one compiled function taking the World by address (addresses.py) and, from
 # advance, the Params by reference (_jit.by_ref): a call copies the 22 words of the
-# Addresses and one pointer onto the stack, not every array's descriptor and the 26
+# Addresses and one pointer onto the stack, not every array's descriptor and the 25
 # Params (~100 words for the prediction).
 @kernel
 def _predict_at(a, prm, i, s):
@@ -272,7 +272,7 @@ def advance(w, prm, rng, s_end, max_events, watch_events, max_event_rate):
     (ST_BUDGET; call again) or when more than ``max_event_rate`` events per unit real time
     occur over a window of ``watch_events`` events (ST_WATCHDOG).
     """
-    # the Params by reference: one word per handler call, not 26 (_jit.ParamsRef)
+    # the Params by reference: one word per handler call, not 25 (_jit.ParamsRef)
     return scheduler.advance(w, by_ref(prm), _dynamics(), rng, s_end, max_events,
                              watch_events, max_event_rate, 0.0)
 

@@ -391,7 +391,7 @@ def _dynamics():
 def advance(w, prm, rng, s_end, max_events, watch_events, max_event_rate):
     """engine.advance on the lists. Returns (status, s_reached, events_done); ST_LIST_FULL
     when a list is full: nothing at s_reached is processed yet (restart_smaller)."""
-    # the Params by reference: one word per handler call, not 26 (_jit.ParamsRef)
+    # the Params by reference: one word per handler call, not 25 (_jit.ParamsRef)
     return scheduler.advance(w, by_ref(prm), _dynamics(), rng, s_end, max_events,
                              watch_events, max_event_rate, 0.0)
 
